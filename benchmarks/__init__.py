@@ -1,0 +1,1 @@
+"""Benchmarks and committed result runs of sdfdem (``python -m benchmarks ...``)."""

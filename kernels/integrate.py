@@ -1,0 +1,125 @@
+"""Time integration: velocity Verlet for the centres, a symplectic splitting for rotation (eq. 21).
+
+A step is ``integrate_begin`` (half kick with the previous forces, drift) -> contact forces ->
+``integrate_end`` (half kick with the new forces). Rotation carries the world angular momentum L:
+the half kicks add ``dt/2 * torque`` to L, and the drift solves the torque-free body exactly as a
+symmetric composition of rotations about the principal axes (1, 2, 3, 2, 1 with half, half, full,
+half, half steps; the "NO_SQUISH"-type splitting of Dullweber, Leimkuhler & McLachlan 1997). Each
+sub-rotation is exact, so |L| and world L are preserved, energy error stays bounded at O(dt^2),
+and the quaternion stays unit (re-normalised every step). The gyroscopic term of Euler's
+equations is carried by these exact sub-rotations. Angular velocity (world) is derived:
+``omega = R I^-1 R^T L``.
+"""
+
+import functools
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def rotate_about_body_axis(q: wp.quat, l_body: wp.vec3, axis: int, angle: float):
+    """Rotate orientation q by ``angle`` about body axis ``axis``; the body-frame L turns by -angle."""
+    half = 0.5 * angle
+    s = wp.sin(half)
+    c = wp.cos(half)
+    e = wp.vec3(0.0)
+    e[axis] = s
+    q_new = q * wp.quat(e[0], e[1], e[2], c)
+    cs = wp.cos(angle)
+    sn = wp.sin(angle)
+    a1 = (axis + 1) % 3
+    a2 = (axis + 2) % 3
+    l1 = l_body[a1]
+    l2 = l_body[a2]
+    l_new = l_body
+    l_new[a1] = cs * l1 + sn * l2
+    l_new[a2] = -sn * l1 + cs * l2
+    return q_new, l_new
+
+
+@wp.func
+def free_rotation(q: wp.quat, l_world: wp.vec3, inv_inertia: wp.vec3, dt: float) -> wp.quat:
+    """Orientation after ``dt`` of torque-free motion with world angular momentum ``l_world``."""
+    lb = wp.quat_rotate_inv(q, l_world)
+    h = 0.5 * dt
+    q, lb = rotate_about_body_axis(q, lb, 0, h * lb[0] * inv_inertia[0])
+    q, lb = rotate_about_body_axis(q, lb, 1, h * lb[1] * inv_inertia[1])
+    q, lb = rotate_about_body_axis(q, lb, 2, dt * lb[2] * inv_inertia[2])
+    q, lb = rotate_about_body_axis(q, lb, 1, h * lb[1] * inv_inertia[1])
+    q, lb = rotate_about_body_axis(q, lb, 0, h * lb[0] * inv_inertia[0])
+    return wp.normalize(q)
+
+
+@wp.func
+def world_angular_velocity(q: wp.quat, l_world: wp.vec3, inv_inertia: wp.vec3) -> wp.vec3:
+    lb = wp.quat_rotate_inv(q, l_world)
+    return wp.quat_rotate(q, wp.cw_mul(inv_inertia, lb))
+
+
+@functools.lru_cache(maxsize=None)
+def make_integrate_kernels(gravity: bool, rotation: bool):
+    """(begin, end) kernels of one velocity-Verlet step for the chosen features."""
+
+    @wp.kernel(enable_backward=False, module="unique", module_options={"enable_backward": False})
+    def integrate_begin(
+        # Model:
+        dt: float,
+        gravity_accel: wp.vec3,
+        particle_inv_mass: wp.array(dtype=float),
+        particle_inv_inertia: wp.array(dtype=wp.vec3),
+        # Data in/out:
+        particle_position: wp.array(dtype=wp.vec3),
+        particle_orientation: wp.array(dtype=wp.quat),
+        particle_velocity: wp.array(dtype=wp.vec3),
+        particle_angular_momentum: wp.array(dtype=wp.vec3),
+        particle_angular_velocity: wp.array(dtype=wp.vec3),
+        particle_force: wp.array(dtype=wp.vec3),
+        particle_torque: wp.array(dtype=wp.vec3),
+    ):
+        i = wp.tid()
+        accel = particle_force[i] * particle_inv_mass[i]
+        if wp.static(gravity):
+            accel = accel + gravity_accel
+        v = particle_velocity[i] + (0.5 * dt) * accel
+        particle_velocity[i] = v
+        particle_position[i] = particle_position[i] + dt * v
+        particle_force[i] = wp.vec3(0.0)
+        if wp.static(rotation):
+            inv_i = particle_inv_inertia[i]
+            l_half = particle_angular_momentum[i] + (0.5 * dt) * particle_torque[i]
+            q = free_rotation(particle_orientation[i], l_half, inv_i, dt)
+            particle_orientation[i] = q
+            particle_angular_momentum[i] = l_half
+            particle_angular_velocity[i] = world_angular_velocity(q, l_half, inv_i)
+            particle_torque[i] = wp.vec3(0.0)
+
+    @wp.kernel(enable_backward=False, module="unique", module_options={"enable_backward": False})
+    def integrate_end(
+        # Model:
+        dt: float,
+        gravity_accel: wp.vec3,
+        particle_inv_mass: wp.array(dtype=float),
+        particle_inv_inertia: wp.array(dtype=wp.vec3),
+        # Data in/out:
+        particle_orientation: wp.array(dtype=wp.quat),
+        particle_velocity: wp.array(dtype=wp.vec3),
+        particle_angular_momentum: wp.array(dtype=wp.vec3),
+        particle_angular_velocity: wp.array(dtype=wp.vec3),
+        particle_force: wp.array(dtype=wp.vec3),
+        particle_torque: wp.array(dtype=wp.vec3),
+    ):
+        i = wp.tid()
+        accel = particle_force[i] * particle_inv_mass[i]
+        if wp.static(gravity):
+            accel = accel + gravity_accel
+        particle_velocity[i] = particle_velocity[i] + (0.5 * dt) * accel
+        if wp.static(rotation):
+            l_new = particle_angular_momentum[i] + (0.5 * dt) * particle_torque[i]
+            particle_angular_momentum[i] = l_new
+            particle_angular_velocity[i] = world_angular_velocity(
+                particle_orientation[i], l_new, particle_inv_inertia[i]
+            )
+
+    return integrate_begin, integrate_end

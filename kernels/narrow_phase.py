@@ -1,0 +1,158 @@
+"""Narrow phase: surface nodes of one body sampled in the SDF of the other, both ways (eqs. 5-9).
+
+Work item = (pair, direction, node); a fixed number of threads strides over the items of the
+pairs found this step, so the launch size never depends on a host-side count (graph capture).
+Direction 0 tests the nodes of j in the SDF of i, direction 1 the nodes of i in the SDF of j.
+
+For a node P of body B that lies inside body A (SDF < 0): depth d = -SDF, normal n = normalised
+SDF gradient (outward of A, eq. 8) turned to the world frame, contact point x_c = P + (d/2) n (the
+midpoint of P and its projection on A's surface, eq. 9). The contact force on B (eqs. 10-17) and
+the torques about both centres (eq. 19) are added to the pair's accumulators by atomics; the pair
+reduction (``pair_reduce``) then averages (eq. 20) or sums them into the particles.
+"""
+
+import functools
+
+import warp as wp
+
+from .contact_model import hertz_energy, make_contact_force
+from .sdf import sdf_sample
+
+wp.set_module_options({"enable_backward": False})
+
+
+@functools.lru_cache(maxsize=None)
+def make_narrow_phase_kernel(
+    damping: bool, friction: bool, rotation: bool, potential_normal: bool, track_energy: bool, track_depth: bool
+):
+    """Narrow-phase kernel compiled for exactly the features a scene uses.
+
+    With ``potential_normal`` the Hertz term is scaled by |grad SDF| of the trilinear field, which
+    makes the elastic force the exact gradient of the energy (8/15) E* sqrt(R*) d^(5/2) of the
+    sampled field (energy-conserving contact); without it the force is the paper's k_n d along the
+    unit normal, which is not a gradient where |grad SDF| != 1 (near edges and vertices).
+    """
+    contact_force = make_contact_force(damping, friction)
+
+    @wp.kernel(enable_backward=False, module="unique", module_options={"enable_backward": False})
+    def narrow_phase(
+        # Model:
+        sdf_values: wp.array(dtype=float),
+        shape_sdf_offset: wp.array(dtype=int),
+        shape_sdf_dims: wp.array(dtype=wp.vec3i),
+        shape_sdf_origin: wp.array(dtype=wp.vec3),
+        shape_sdf_dx: wp.array(dtype=float),
+        shape_node_start: wp.array(dtype=int),
+        shape_node_count: wp.array(dtype=int),
+        node_position: wp.array(dtype=wp.vec3),
+        particle_shape: wp.array(dtype=int),
+        particle_material: wp.array(dtype=int),
+        particle_radius: wp.array(dtype=float),
+        particle_mass: wp.array(dtype=float),
+        material_count: int,
+        material_pair_e_star: wp.array(dtype=float),
+        material_pair_damping: wp.array(dtype=float),
+        material_pair_friction: wp.array(dtype=float),
+        friction_speed: float,
+        max_nodes: int,
+        pair_capacity: int,
+        thread_count: int,
+        # Data in:
+        particle_position_in: wp.array(dtype=wp.vec3),
+        particle_orientation_in: wp.array(dtype=wp.quat),
+        particle_velocity_in: wp.array(dtype=wp.vec3),
+        particle_angular_velocity_in: wp.array(dtype=wp.vec3),
+        pair_count_in: wp.array(dtype=int),
+        pairs_in: wp.array(dtype=wp.vec2i),
+        # Out:
+        pair_force_out: wp.array(dtype=wp.vec3),
+        pair_torque_i_out: wp.array(dtype=wp.vec3),
+        pair_torque_j_out: wp.array(dtype=wp.vec3),
+        pair_contacts_out: wp.array(dtype=int),
+        pair_energy_out: wp.array(dtype=float),
+        max_depth_out: wp.array(dtype=float),
+    ):
+        tid = wp.tid()
+        pair_total = wp.min(pair_count_in[0], pair_capacity)
+        work = pair_total * 2 * max_nodes
+        for item in range(tid, work, thread_count):
+            node = item % max_nodes
+            pair_dir = item // max_nodes
+            p = pair_dir // 2
+            ij = pairs_in[p]
+            a = ij[0]  # body whose SDF is sampled
+            b = ij[1]  # body whose nodes are tested
+            if pair_dir % 2 == 1:
+                a = ij[1]
+                b = ij[0]
+            shape_b = particle_shape[b]
+            if node >= shape_node_count[shape_b]:
+                continue
+            x_a = particle_position_in[a]
+            x_b = particle_position_in[b]
+            q_a = particle_orientation_in[a]
+            q_b = particle_orientation_in[b]
+            node_world = x_b + wp.quat_rotate(q_b, node_position[shape_node_start[shape_b] + node])
+            rel = node_world - x_a
+            if wp.length_sq(rel) >= particle_radius[a] * particle_radius[a]:
+                continue  # outside A's bounding sphere: rejected before any sampling
+            shape_a = particle_shape[a]
+            s = sdf_sample(
+                sdf_values,
+                shape_sdf_offset[shape_a],
+                shape_sdf_dims[shape_a],
+                shape_sdf_origin[shape_a],
+                shape_sdf_dx[shape_a],
+                wp.quat_rotate_inv(q_a, rel),
+            )
+            if s.inside_grid == 0 or s.value >= 0.0:
+                continue
+            grad_len = wp.length(s.gradient)
+            if grad_len == 0.0:
+                continue
+            depth = -s.value
+            normal = wp.quat_rotate(q_a, s.gradient / grad_len)
+            contact = node_world + (0.5 * depth) * normal
+            v_rel = particle_velocity_in[b] - particle_velocity_in[a]
+            if wp.static(rotation):
+                v_rel = (
+                    v_rel
+                    + wp.cross(particle_angular_velocity_in[b], contact - x_b)
+                    - wp.cross(particle_angular_velocity_in[a], contact - x_a)
+                )
+            r_a = particle_radius[a]
+            r_b = particle_radius[b]
+            m_a = particle_mass[a]
+            m_b = particle_mass[b]
+            mat = particle_material[a] * material_count + particle_material[b]
+            e_star = material_pair_e_star[mat]
+            r_star = r_a * r_b / (r_a + r_b)
+            elastic_scale = float(1.0)
+            if wp.static(potential_normal):
+                elastic_scale = grad_len
+            force_b = contact_force(
+                depth,
+                normal,
+                elastic_scale,
+                v_rel,
+                e_star,
+                r_star,
+                m_a * m_b / (m_a + m_b),
+                material_pair_damping[mat],
+                material_pair_friction[mat],
+                friction_speed,
+            )
+            force_j = force_b
+            if a == ij[1]:
+                force_j = -force_b
+            wp.atomic_add(pair_force_out, p, force_j)
+            if wp.static(rotation):
+                wp.atomic_add(pair_torque_i_out, p, wp.cross(contact - particle_position_in[ij[0]], -force_j))
+                wp.atomic_add(pair_torque_j_out, p, wp.cross(contact - particle_position_in[ij[1]], force_j))
+            wp.atomic_add(pair_contacts_out, p, 1)
+            if wp.static(track_energy):
+                wp.atomic_add(pair_energy_out, p, hertz_energy(depth, e_star, r_star))
+            if wp.static(track_depth):
+                wp.atomic_max(max_depth_out, 0, depth)
+
+    return narrow_phase

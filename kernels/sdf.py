@@ -1,0 +1,137 @@
+"""Signed distance fields: building a grid from a mesh, and sampling it (paper eqs. 5-8).
+
+Grid layout (shared by every shape, concatenated in one flat array): node (ix, iy, iz) of a shape
+with dims (nx, ny, nz) is at flat index ``offset + ix + nx * (iy + ny * iz)`` and at body-frame
+position ``origin + dx * (ix, iy, iz)``. Values are signed distances [m], negative inside.
+"""
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def build_sdf_kernel(
+    # Model:
+    mesh_id: wp.uint64,
+    origin: wp.vec3,
+    dx: float,
+    nx: int,
+    ny: int,
+    max_dist: float,
+    # Out:
+    sdf_out: wp.array(dtype=float),
+):
+    """One thread per grid node: exact distance to the mesh, signed by the winding number."""
+    tid = wp.tid()
+    ix = tid % nx
+    iy = (tid // nx) % ny
+    iz = tid // (nx * ny)
+    p = origin + dx * wp.vec3(float(ix), float(iy), float(iz))
+    query = wp.mesh_query_point_sign_winding_number(mesh_id, p, max_dist, 2.0, 0.5)
+    if query.result:
+        closest = wp.mesh_eval_position(mesh_id, query.face, query.u, query.v)
+        sdf_out[tid] = query.sign * wp.length(p - closest)
+    else:
+        sdf_out[tid] = max_dist
+
+
+@wp.struct
+class SdfSample:
+    """Result of sampling a shape's SDF at a body-frame point."""
+
+    inside_grid: int
+    """1 when the point lies inside the grid (the sample is valid), 0 otherwise."""
+    value: float
+    """Trilinearly interpolated signed distance [m] (eq. 5)."""
+    gradient: wp.vec3
+    """Gradient of the trilinear interpolant [1] (eq. 8), not normalised."""
+
+
+@wp.func
+def sdf_sample(
+    sdf_values: wp.array(dtype=float),
+    offset: int,
+    dims: wp.vec3i,
+    origin: wp.vec3,
+    dx: float,
+    p: wp.vec3,
+) -> SdfSample:
+    """Trilinear interpolation of a grid SDF and its analytic gradient at body-frame point ``p``.
+
+    Implements the paper's eqs. (5)-(8): normalised cell coordinates (eq. 6), coefficients
+    a0..a7 from the eight corner values (eq. 7), value (eq. 5) and gradient (eq. 8).
+    Points outside the grid return ``inside_grid = 0`` and must be treated as no contact.
+    """
+    out = SdfSample()
+    out.inside_grid = 0
+    out.value = 0.0
+    out.gradient = wp.vec3(0.0)
+    u = (p - origin) / dx
+    nx = dims[0]
+    ny = dims[1]
+    nz = dims[2]
+    # reject before any memory access: a stencil needs cell (i, i + 1) inside [0, n - 1]
+    if u[0] < 0.0 or u[1] < 0.0 or u[2] < 0.0:
+        return out
+    if u[0] >= float(nx - 1) or u[1] >= float(ny - 1) or u[2] >= float(nz - 1):
+        return out
+    ix = int(wp.floor(u[0]))
+    iy = int(wp.floor(u[1]))
+    iz = int(wp.floor(u[2]))
+    x = u[0] - float(ix)
+    y = u[1] - float(iy)
+    z = u[2] - float(iz)
+    base = offset + ix + nx * (iy + ny * iz)
+    sy = nx
+    sz = nx * ny
+    d000 = sdf_values[base]
+    d100 = sdf_values[base + 1]
+    d010 = sdf_values[base + sy]
+    d110 = sdf_values[base + sy + 1]
+    d001 = sdf_values[base + sz]
+    d101 = sdf_values[base + sz + 1]
+    d011 = sdf_values[base + sz + sy]
+    d111 = sdf_values[base + sz + sy + 1]
+    a0 = d000
+    a1 = d100 - d000
+    a2 = d010 - d000
+    a3 = d001 - d000
+    a4 = d000 - d100 - d010 + d110
+    a5 = d000 - d010 - d001 + d011
+    a6 = d000 - d100 - d001 + d101
+    a7 = -d000 + d100 + d010 + d001 - d110 - d011 - d101 + d111
+    out.inside_grid = 1
+    out.value = a0 + a1 * x + a2 * y + a3 * z + a4 * x * y + a5 * y * z + a6 * x * z + a7 * x * y * z
+    out.gradient = (
+        wp.vec3(
+            a1 + a4 * y + a6 * z + a7 * y * z,
+            a2 + a4 * x + a5 * z + a7 * x * z,
+            a3 + a5 * y + a6 * x + a7 * x * y,
+        )
+        / dx
+    )
+    return out
+
+
+@wp.kernel
+def sample_sdf_kernel(
+    # Model:
+    sdf_values: wp.array(dtype=float),
+    offset: int,
+    dims: wp.vec3i,
+    origin: wp.vec3,
+    dx: float,
+    # Data in:
+    points_in: wp.array(dtype=wp.vec3),
+    # Out:
+    inside_out: wp.array(dtype=int),
+    value_out: wp.array(dtype=float),
+    gradient_out: wp.array(dtype=wp.vec3),
+):
+    """Sample one shape's SDF at many body-frame points (diagnostics and tests)."""
+    tid = wp.tid()
+    s = sdf_sample(sdf_values, offset, dims, origin, dx, points_in[tid])
+    inside_out[tid] = s.inside_grid
+    value_out[tid] = s.value
+    gradient_out[tid] = s.gradient

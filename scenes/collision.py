@@ -1,0 +1,182 @@
+"""The paper's head-on collision without gravity (its §2.1, table 1, fig. 5).
+
+Two equal particles approach along x at the relative speed ``--speed``, with a surface gap
+``--gap`` between their extreme points on the x axis. Sphere: 162-vertex geodesic sphere,
+R = 3.64 cm; icosahedron: the paper's once-subdivided flat icosahedron (42 vertices), R = 5.96 cm.
+rho = 2.65 g/cm^3, E = 0.01 GPa, nu = 0.2, e = 1.0, mu = 0.
+
+Orientations: ``symmetric`` keeps both in their body frames (for the sphere a vertex of each lies
+on the line of centres: vertex meets vertex, mirror-symmetric); ``tilted`` turns the left particle
+by 20 deg about z and 10 deg about y (an off-symmetric contact); ``random`` draws both from
+``--seed``.
+
+The default relative speed, 0.08 m/s, gives by Hertz theory (bounding radii) a maximum overlap of
+0.96 % of the sphere's radius: the paper's "depth never over 1 %".
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sdfdem.features import ContactReduction, Features, NormalForce
+from sdfdem.materials import Material, effective_modulus
+from sdfdem.scene import Scene
+from sdfdem.shapes import Shape
+
+from sdfdem.transforms import quat_from_euler_deg, random_quaternion, rotate
+
+SHAPES = {
+    "sphere": {"radius": 0.0364, "make": lambda r, n: Shape.icosphere(r, subdivisions=2, cells_across=n)},
+    "icosahedron": {"radius": 0.0596, "make": lambda r, n: Shape.paper_icosahedron(r, cells_across=n)},
+}
+MATERIAL = {"density": 2650.0, "youngs_modulus": 1.0e7, "poisson_ratio": 0.2, "restitution": 1.0, "friction": 0.0}
+
+
+def hertz_prediction(radius: float, mass: float, material: Material, speed: float) -> dict:
+    """Hertz theory for two equal spheres of bounding radius ``radius`` meeting at ``speed``."""
+    r_star = radius / 2.0
+    m_star = mass / 2.0
+    e_star = effective_modulus(material, material)
+    overlap = (15.0 * m_star * speed**2 / (16.0 * e_star * math.sqrt(r_star))) ** 0.4
+    time = 2.868 * (m_star**2 / (r_star * e_star**2 * speed)) ** 0.2
+    force = (4.0 / 3.0) * e_star * math.sqrt(r_star) * overlap**1.5
+    return {"max_overlap": overlap, "contact_time": time, "max_force": force}
+
+
+class CollisionScene(Scene):
+    name = "collision"
+    help = "the paper's head-on collision of two spheres or two icosahedra, no gravity (table 1, fig. 5)"
+
+    def add_arguments(self, parser):
+        parser.add_argument("--shape", choices=sorted(SHAPES), default="sphere")
+        parser.add_argument("--speed", type=float, default=0.08, help="relative approach speed [m/s] (0.08)")
+        parser.add_argument("--gap", type=float, default=1e-3, help="initial surface gap along x [m] (1e-3)")
+        parser.add_argument("--orientation", choices=["symmetric", "tilted", "random"], default="symmetric")
+        parser.add_argument("--seed", type=int, default=0, help="seed of --orientation random")
+        parser.add_argument("--dt", type=float, default=2e-5, help="time step [s] (2e-5)")
+        parser.add_argument("--cells-across", type=int, default=64, help="SDF cells across the shape (64)")
+        parser.add_argument("--reduction", choices=[r.value for r in ContactReduction], default="average",
+                            help="combine a pair's contact points by averaging (paper eq. 20) or summing")
+        parser.add_argument("--normal-force", choices=[r.value for r in NormalForce], default="potential",
+                            help="'potential' (energy-conserving, default) or 'paper' (unit normal, eq. 8/10)")
+
+    def build(self, options, device):
+        spec = SHAPES[options.shape]
+        shape = spec["make"](spec["radius"], options.cells_across)
+        material = Material(**MATERIAL, name="table1")
+        if options.orientation == "symmetric":
+            q_left = q_right = np.array([0.0, 0.0, 0.0, 1.0])
+        elif options.orientation == "tilted":
+            q_left, q_right = quat_from_euler_deg(z=20.0, y=10.0), np.array([0.0, 0.0, 0.0, 1.0])
+        else:
+            rng = np.random.default_rng(options.seed)
+            q_left, q_right = random_quaternion(rng), random_quaternion(rng)
+        reach_left = _extent_along_x(shape, q_left, +1.0)
+        reach_right = _extent_along_x(shape, q_right, -1.0)
+        from sdfdem.builder import SceneBuilder
+
+        b = SceneBuilder()
+        v = 0.5 * options.speed
+        b.add_particle(shape, material, position=(-reach_left - 0.5 * options.gap, 0.0, 0.0), orientation=q_left,
+                       velocity=(v, 0.0, 0.0))
+        b.add_particle(shape, material, position=(reach_right + 0.5 * options.gap, 0.0, 0.0), orientation=q_right,
+                       velocity=(-v, 0.0, 0.0))
+        features = Features(rotation=True, reduction=options.reduction, normal_force=options.normal_force,
+                            track_energy=True, track_max_depth=True)
+        sim = b.build(device, dt=options.dt, features=features)
+        self._radius = shape.bounding_radius
+        self._hertz = hertz_prediction(shape.bounding_radius, float(sim.masses()[0]), material, options.speed)
+        self._series = {"t": [], "translational": [], "rotational": [], "elastic": [], "contacts": []}
+        self._initial = self._snapshot(sim)
+        return sim
+
+    def default_steps(self, options, sim):
+        # at most: approach over the bounding spheres' gap (an upper bound of the true gap) and ten
+        # Hertz contact times; the run stops earlier, once the particles have met and separated
+        radius = self._radius
+        x = sim.positions()[:, 0]
+        gap = (x[1] - x[0]) - 2.0 * radius + options.gap + 2.0 * radius
+        return int(math.ceil((gap / options.speed + 10.0 * self._hertz["contact_time"]) / options.dt))
+
+    def finished(self, sim):
+        c = self._series["contacts"]
+        # separated: contact happened, and none for the last 5 % of the run so far (>= 20 samples)
+        quiet = max(20, len(c) // 20)
+        return any(c) and len(c) > quiet and not any(c[-quiet:])
+
+    def sample_interval(self, options, sim):
+        return 10
+
+    def sample(self, sim):
+        e = sim.energies()
+        s = self._series
+        s["t"].append(sim.time)
+        s["translational"].append(e["translational"])
+        s["rotational"].append(e["rotational"])
+        s["elastic"].append(e["elastic"])
+        s["contacts"].append(sim.contact_count())
+
+    @staticmethod
+    def _snapshot(sim) -> dict:
+        m = sim.masses()
+        x, v = sim.positions(), sim.velocities()
+        e = sim.energies()
+        return {
+            "kinetic": e["kinetic"],
+            "translational": e["translational"],
+            "rotational": e["rotational"],
+            "momentum": (m[:, None] * v).sum(0),
+            "angular_momentum": (np.cross(x, m[:, None] * v) + sim.angular_momenta()).sum(0),
+            "velocities": v,
+            "angular_velocities": sim.angular_velocities(),
+        }
+
+    def finish(self, sim):
+        before, after = self._initial, self._snapshot(sim)
+        s = {k: np.asarray(v, dtype=float) for k, v in self._series.items()}
+        touching = np.nonzero(s["contacts"] > 0)[0]
+        contact = {}
+        if touching.size:
+            contact = {"start": float(s["t"][touching[0]]), "end": float(s["t"][min(touching[-1] + 1, len(s["t"]) - 1)]),
+                       "max_depth_time": float(s["t"][int(np.argmax(s["elastic"]))])}
+            contact["duration"] = contact["end"] - contact["start"]
+        total = s["translational"] + s["rotational"] + s["elastic"]
+        ke0 = before["kinetic"]
+        p_scale = float(np.sum(sim.masses()) * 0.5 * abs(float(np.linalg.norm(before["velocities"][0]))))
+        return {
+            "shape": sim.model.shapes[0].name,
+            "radius": self._radius,
+            "max_depth": sim.max_depth(),
+            "max_depth_over_radius": sim.max_depth() / self._radius,
+            "hertz": self._hertz,
+            "hertz_max_overlap_over_radius": self._hertz["max_overlap"] / self._radius,
+            "kinetic_before": ke0,
+            "kinetic_after": after["kinetic"],
+            "kinetic_ratio": after["kinetic"] / ke0,
+            "translational_after": after["translational"],
+            "rotational_after": after["rotational"],
+            "rotational_fraction_after": after["rotational"] / after["kinetic"],
+            "energy_band": [float(total.min() / ke0), float(total.max() / ke0)],
+            "momentum_change_relative": float(np.linalg.norm(after["momentum"] - before["momentum"]) / p_scale),
+            "angular_momentum_change": float(np.linalg.norm(after["angular_momentum"] - before["angular_momentum"])),
+            "velocities_before": before["velocities"],
+            "velocities_after": after["velocities"],
+            "angular_velocities_after": after["angular_velocities"],
+            "contact": contact,
+            "series": self._series,
+        }
+
+    def plot(self, metrics, path):
+        from sdfdem.plotting import plot_collision_energy
+
+        plot_collision_energy(metrics, path)
+
+
+def _extent_along_x(shape: Shape, quat: np.ndarray, sign: float) -> float:
+    """Distance from the centre to the body's extreme vertex in direction ``sign * x``."""
+    return float(np.max(sign * rotate(quat, shape.vertices)[:, 0]))
+
+
+SCENE = CollisionScene()

@@ -1,0 +1,403 @@
+"""SceneBuilder: collect shapes, materials, particles and walls on the host, then build a Simulator."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import warp as wp
+
+from .devices import resolve_device
+from .errors import InputError
+from .features import ContactReduction, Features
+from .materials import Material, damping_ratio, effective_modulus
+from .model import Contacts, Model, State
+from .shapes import Shape
+from .transforms import quat_to_matrix
+
+#: Default regularisation speed of Coulomb friction (eq. 17) [m/s]; the paper does not state its value.
+DEFAULT_FRICTION_SPEED = 1e-3
+#: Default pair capacity per particle (candidate pairs are counted once, i < j).
+DEFAULT_PAIRS_PER_PARTICLE = 16
+
+
+def _vec(name: str, value, n: int = 3) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != (n,):
+        raise InputError(f"{name} must have {n} components, got shape {arr.shape} ({value!r})")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} must be finite, got {value!r}")
+    return arr
+
+
+class SceneBuilder:
+    """Host-side description of a scene. Build once with :meth:`build`.
+
+    Example::
+
+        b = SceneBuilder(gravity=(0, 0, -9.81))
+        ball = b.add_shape(Shape.icosphere(0.01))
+        steel = b.add_material(Material(7800, 2e11, 0.3, restitution=0.8, friction=0.3))
+        b.add_particle(ball, steel, position=(0, 0, 0.05))
+        b.add_plane(point=(0, 0, 0), normal=(0, 0, 1), material=steel)
+        sim = b.build(device="cpu", dt=1e-6)
+    """
+
+    def __init__(self, *, gravity=(0.0, 0.0, 0.0)):
+        self.gravity = _vec("gravity", gravity)
+        self.shapes: list[Shape] = []
+        self.materials: list[Material] = []
+        self._interactions: dict[tuple[int, int], dict] = {}
+        self._p_shape: list[int] = []
+        self._p_material: list[int] = []
+        self._p_position: list[np.ndarray] = []
+        self._p_orientation: list[np.ndarray] = []
+        self._p_velocity: list[np.ndarray] = []
+        self._p_angular_velocity: list[np.ndarray] = []
+        self.planes: list[dict] = []
+
+    # ------------------------------------------------------------------ catalogue
+    def add_shape(self, shape: Shape) -> int:
+        """Register a shape (once; adding it again returns the same id)."""
+        if not isinstance(shape, Shape):
+            raise InputError(f"add_shape expects a sdfdem.Shape, got {type(shape).__name__}")
+        for k, s in enumerate(self.shapes):
+            if s is shape:
+                return k
+        self.shapes.append(shape)
+        return len(self.shapes) - 1
+
+    def add_material(self, material: Material) -> int:
+        """Register a material (once; adding it again returns the same id)."""
+        if not isinstance(material, Material):
+            raise InputError(f"add_material expects a sdfdem.Material, got {type(material).__name__}")
+        for k, m in enumerate(self.materials):
+            if m is material:
+                return k
+        self.materials.append(material)
+        return len(self.materials) - 1
+
+    def set_interaction(self, a, b, *, restitution: float | None = None, friction: float | None = None) -> None:
+        """Override the restitution and/or friction between two materials.
+
+        Without an override a pair of different materials uses the mean of the two values.
+        """
+        ia, ib = self._material_id(a), self._material_id(b)
+        probe = Material(1.0, 1.0, 0.0, restitution=1.0 if restitution is None else restitution,
+                         friction=0.0 if friction is None else friction, name="interaction")
+        entry = self._interactions.setdefault((min(ia, ib), max(ia, ib)), {})
+        if restitution is not None:
+            entry["restitution"] = probe.restitution
+        if friction is not None:
+            entry["friction"] = probe.friction
+
+    def _shape_id(self, shape) -> int:
+        if isinstance(shape, Shape):
+            return self.add_shape(shape)
+        if not isinstance(shape, (int, np.integer)) or not 0 <= int(shape) < len(self.shapes):
+            raise InputError(f"unknown shape {shape!r}: use a Shape or an id from add_shape (0..{len(self.shapes) - 1})")
+        return int(shape)
+
+    def _material_id(self, material) -> int:
+        if isinstance(material, Material):
+            return self.add_material(material)
+        if not isinstance(material, (int, np.integer)) or not 0 <= int(material) < len(self.materials):
+            raise InputError(
+                f"unknown material {material!r}: use a Material or an id from add_material (0..{len(self.materials) - 1})"
+            )
+        return int(material)
+
+    # ------------------------------------------------------------------ bodies and walls
+    def add_particle(self, shape, material, position, orientation=(0.0, 0.0, 0.0, 1.0), velocity=(0.0, 0.0, 0.0),
+                     angular_velocity=(0.0, 0.0, 0.0)) -> int:
+        """Add one particle; returns its id.
+
+        Args:
+            shape: a Shape or shape id.
+            material: a Material or material id.
+            position: centre of mass [m].
+            orientation: body-to-world unit quaternion (x, y, z, w); normalised here.
+            velocity: centre-of-mass velocity [m/s].
+            angular_velocity: angular velocity in the world frame [rad/s].
+        """
+        ids = self.add_particles(shape, material, [position], [orientation], [velocity], [angular_velocity])
+        return int(ids[0])
+
+    def add_particles(self, shape, material, positions, orientations=None, velocities=None,
+                      angular_velocities=None) -> np.ndarray:
+        """Add many particles of one shape and material; returns their ids, shape (n,)."""
+        s, m = self._shape_id(shape), self._material_id(material)
+        def rows(label, value, width):
+            arr = np.asarray(value, dtype=np.float64)
+            if arr.ndim == 1:
+                arr = arr[None, :]
+            if arr.ndim != 2 or arr.shape[1] != width:
+                raise InputError(f"{label} must be {width} numbers per particle, got an array of shape "
+                                 f"{np.shape(value)}")
+            return arr
+
+        pos = rows("position", positions, 3)
+        n = len(pos)
+
+        def per_particle(label, value, width, default):
+            if value is None:
+                return np.tile(np.asarray(default, dtype=np.float64), (n, 1))
+            arr = rows(label, value, width)
+            if len(arr) != n:
+                raise InputError(f"{label}: got {len(arr)} rows for {n} particles")
+            return arr
+
+        quat = per_particle("orientations", orientations, 4, (0.0, 0.0, 0.0, 1.0))
+        vel = per_particle("velocities", velocities, 3, (0.0, 0.0, 0.0))
+        omega = per_particle("angular_velocities", angular_velocities, 3, (0.0, 0.0, 0.0))
+        for label, arr in (("position", pos), ("orientation", quat), ("velocity", vel), ("angular_velocity", omega)):
+            bad = ~np.all(np.isfinite(arr), axis=1)
+            if np.any(bad):
+                k = int(np.argmax(bad))
+                raise InputError(
+                    f"particle {len(self._p_shape) + k}: {label} {arr[k].tolist()} is not finite; "
+                    "give finite initial values"
+                )
+        norms = np.linalg.norm(quat, axis=1)
+        if np.any(norms < 1e-6):
+            k = int(np.argmax(norms < 1e-6))
+            raise InputError(f"particle {len(self._p_shape) + k}: orientation {quat[k].tolist()} is not a rotation "
+                             "(zero quaternion); use (x, y, z, w) with w = 1 for no rotation")
+        quat = quat / norms[:, None]
+        first = len(self._p_shape)
+        self._p_shape += [s] * n
+        self._p_material += [m] * n
+        self._p_position += list(pos)
+        self._p_orientation += list(quat)
+        self._p_velocity += list(vel)
+        self._p_angular_velocity += list(omega)
+        return np.arange(first, first + n)
+
+    def add_plane(self, point, normal, material, *, name: str | None = None) -> int:
+        """Add an infinite plane wall; particles are kept on the side ``normal`` points to."""
+        p = _vec("plane point", point)
+        n = _vec("plane normal", normal)
+        length = float(np.linalg.norm(n))
+        if length < 1e-12:
+            raise InputError(f"plane normal {normal!r} has zero length; give the direction into the domain")
+        self.planes.append(
+            {"point": p, "normal": n / length, "material": self._material_id(material),
+             "name": name or f"plane{len(self.planes)}"}
+        )
+        return len(self.planes) - 1
+
+    @property
+    def particle_count(self) -> int:
+        return len(self._p_shape)
+
+    # ------------------------------------------------------------------ build
+    def infer_features(self) -> Features:
+        """The features this scene needs, from its data."""
+        used = sorted(set(self._p_material) | {p["material"] for p in self.planes})
+        pairs = [(a, b) for a in used for b in used]
+        rest = [self._pair_value(a, b, "restitution") for a, b in pairs]
+        fric = [self._pair_value(a, b, "friction") for a, b in pairs]
+        return Features(
+            gravity=bool(np.any(self.gravity != 0.0)),
+            damping=any(e < 1.0 for e in rest),
+            friction=any(mu > 0.0 for mu in fric),
+            walls=len(self.planes) > 0,
+        )
+
+    def _pair_value(self, a: int, b: int, key: str) -> float:
+        entry = self._interactions.get((min(a, b), max(a, b)), {})
+        if key in entry:
+            return entry[key]
+        return 0.5 * (getattr(self.materials[a], key) + getattr(self.materials[b], key))
+
+    def _resolve_features(self, features: Features | None) -> Features:
+        needed = self.infer_features()
+        if features is None:
+            return needed
+        if not isinstance(features, Features):
+            raise InputError(f"features must be a sdfdem.Features, got {type(features).__name__}")
+        chosen = {}
+        for name in ("gravity", "damping", "friction", "walls"):
+            asked = getattr(features, name)
+            if asked is False and getattr(needed, name):
+                raise InputError(
+                    f"feature {name!r} cannot be turned off: the scene needs it "
+                    f"({'gravity is non-zero' if name == 'gravity' else 'some material or wall uses it'}); "
+                    "leave it as None (inferred) or change the scene"
+                )
+            chosen[name] = bool(getattr(needed, name) if asked is None else asked)
+        return replace(features, **chosen)
+
+    def build(self, device=None, *, dt: float, features: Features | None = None, pair_capacity: int | None = None,
+              friction_speed: float = DEFAULT_FRICTION_SPEED, use_graph: bool | None = None,
+              check_interval: int = 100):
+        """Upload the scene to ``device`` and return a ready :class:`~sdfdem.Simulator`.
+
+        Args:
+            device: "cpu", "cuda", "cuda:N" or None for the first GPU if any.
+            dt: time step [s].
+            features: optional explicit :class:`Features` (diagnostics, rotation off, summing).
+            pair_capacity: candidate-pair buffer size; default 16 per particle.
+            friction_speed: regularisation speed v_eps of friction (eq. 17) [m/s].
+            use_graph: capture the step as a graph and replay it (CUDA graphs; Warp CPU graphs on the CPU). Default on.
+            check_interval: steps between buffer-overflow checks (each a small host read).
+        """
+        from .simulator import Simulator
+
+        dev = resolve_device(device)
+        if not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0.0:
+            raise InputError(f"time step dt must be a positive number of seconds, got {dt!r}")
+        if not math.isfinite(friction_speed) or friction_speed <= 0.0:
+            raise InputError(f"friction_speed must be a positive speed in m/s, got {friction_speed!r}")
+        n = self.particle_count
+        if n == 0:
+            raise InputError("the scene has no particles; add some with add_particle/add_particles")
+        feats = self._resolve_features(features)
+        if pair_capacity is None:
+            pair_capacity = max(64, DEFAULT_PAIRS_PER_PARTICLE * n)
+        if not isinstance(pair_capacity, (int, np.integer)) or pair_capacity < 1:
+            raise InputError(f"pair_capacity must be a positive integer, got {pair_capacity!r}")
+        if not isinstance(check_interval, (int, np.integer)) or check_interval < 1:
+            raise InputError(f"check_interval must be a positive integer number of steps, got {check_interval!r}")
+        model = self._build_model(dev, feats, float(friction_speed))
+        state = self._build_state(dev, model)
+        contacts = _allocate_contacts(dev, model, int(pair_capacity))
+        return Simulator(model, state, contacts, dt=float(dt), use_graph=use_graph, check_interval=int(check_interval))
+
+    def _build_model(self, dev, feats: Features, friction_speed: float) -> Model:
+        n = self.particle_count
+        used_shapes = sorted(set(self._p_shape))
+        sdf_parts, offsets, dims, origins, dxs, node_parts, node_start, node_count = [], [], [], [], [], [], [], []
+        offset = 0
+        node_offset = 0
+        for k, shape in enumerate(self.shapes):
+            if k in used_shapes:
+                grid = shape.sdf(dev)
+                flat = np.asarray(grid.values, dtype=np.float32).ravel(order="F")
+            else:  # registered but unused: no grid is built or uploaded
+                grid, flat = None, np.zeros(0, dtype=np.float32)
+            sdf_parts.append(flat)
+            offsets.append(offset)
+            dims.append(grid.dims if grid else (0, 0, 0))
+            origins.append(grid.origin if grid else np.zeros(3))
+            dxs.append(shape.dx)
+            offset += flat.size
+            node_parts.append(np.asarray(shape.nodes, dtype=np.float32))
+            node_start.append(node_offset)
+            node_count.append(shape.node_count)
+            node_offset += shape.node_count
+
+        m = len(self.materials)
+        e_star = np.zeros((m, m))
+        damping = np.zeros((m, m))
+        friction = np.zeros((m, m))
+        for a in range(m):
+            for b in range(m):
+                e_star[a, b] = effective_modulus(self.materials[a], self.materials[b])
+                damping[a, b] = damping_ratio(self._pair_value(a, b, "restitution"))
+                friction[a, b] = self._pair_value(a, b, "friction")
+
+        shape_ids = np.asarray(self._p_shape, dtype=np.int32)
+        mat_ids = np.asarray(self._p_material, dtype=np.int32)
+        density = np.array([self.materials[k].density for k in mat_ids])
+        volume = np.array([self.shapes[k].volume for k in shape_ids])
+        inertia = np.array([self.shapes[k].principal_inertia for k in shape_ids]) * density[:, None]
+        radius = np.array([self.shapes[k].bounding_radius for k in shape_ids])
+        mass = density * volume
+
+        w = len(self.planes)
+        planes = self.planes or [{"point": np.zeros(3), "normal": np.array([0.0, 0.0, 1.0]), "material": 0}]
+
+        def arr(values, dtype):
+            return wp.array(np.asarray(values), dtype=dtype, device=dev)
+
+        return Model(
+            device=dev,
+            features=feats,
+            shapes=list(self.shapes),
+            materials=list(self.materials),
+            particle_count=n,
+            plane_count=w,
+            max_nodes=int(max(self.shapes[k].node_count for k in used_shapes)),
+            max_radius=float(radius.max()),
+            gravity=self.gravity.copy(),
+            friction_speed=friction_speed,
+            sdf_values=arr(np.concatenate(sdf_parts), float),
+            shape_sdf_offset=arr(np.asarray(offsets, dtype=np.int32), int),
+            shape_sdf_dims=arr(np.asarray(dims, dtype=np.int32), wp.vec3i),
+            shape_sdf_origin=arr(np.asarray(origins, dtype=np.float32), wp.vec3),
+            shape_sdf_dx=arr(np.asarray(dxs, dtype=np.float32), float),
+            shape_node_start=arr(np.asarray(node_start, dtype=np.int32), int),
+            shape_node_count=arr(np.asarray(node_count, dtype=np.int32), int),
+            node_position=arr(np.concatenate(node_parts).astype(np.float32), wp.vec3),
+            material_pair_e_star=arr(e_star.ravel().astype(np.float32), float),
+            material_pair_damping=arr(damping.ravel().astype(np.float32), float),
+            material_pair_friction=arr(friction.ravel().astype(np.float32), float),
+            particle_shape=arr(shape_ids, int),
+            particle_material=arr(mat_ids, int),
+            particle_mass=arr(mass.astype(np.float32), float),
+            particle_inv_mass=arr((1.0 / mass).astype(np.float32), float),
+            particle_inertia=arr(inertia.astype(np.float32), wp.vec3),
+            particle_inv_inertia=arr((1.0 / inertia).astype(np.float32), wp.vec3),
+            particle_radius=arr(radius.astype(np.float32), float),
+            plane_point=arr(np.array([p["point"] for p in planes], dtype=np.float32), wp.vec3),
+            plane_normal=arr(np.array([p["normal"] for p in planes], dtype=np.float32), wp.vec3),
+            plane_material=arr(np.array([p["material"] for p in planes], dtype=np.int32), int),
+            plane_active=arr(np.ones(len(planes), dtype=np.int32), int),
+            plane_names=[p.get("name", "") for p in self.planes],
+            mass_host=mass,
+        )
+
+    def _build_state(self, dev, model: Model) -> State:
+        pos = np.asarray(self._p_position, dtype=np.float64)
+        quat = np.asarray(self._p_orientation, dtype=np.float64)
+        vel = np.asarray(self._p_velocity, dtype=np.float64)
+        omega = np.asarray(self._p_angular_velocity, dtype=np.float64)
+        inertia = model.particle_inertia.numpy().astype(np.float64)
+        # L = R I R^T omega, per particle
+        rot = quat_to_matrix(quat)
+        omega_body = np.einsum("nji,nj->ni", rot, omega)
+        ang_mom = np.einsum("nij,nj->ni", rot, inertia * omega_body)
+        if not model.features.rotation:
+            omega = np.zeros_like(omega)
+            ang_mom = np.zeros_like(ang_mom)
+
+        def arr(values, dtype):
+            return wp.array(np.asarray(values, dtype=np.float32), dtype=dtype, device=dev)
+
+        zeros = np.zeros((len(pos), 3))
+        return State(
+            position=arr(pos, wp.vec3),
+            orientation=arr(quat, wp.quat),
+            velocity=arr(vel, wp.vec3),
+            angular_momentum=arr(ang_mom, wp.vec3),
+            angular_velocity=arr(omega, wp.vec3),
+            force=arr(zeros, wp.vec3),
+            torque=arr(zeros, wp.vec3),
+        )
+
+
+def _allocate_contacts(dev, model: Model, capacity: int) -> Contacts:
+    slots = model.particle_count * max(model.plane_count, 1)
+    walls = max(model.plane_count, 1)
+    return Contacts(
+        pair_capacity=capacity,
+        pair_count=wp.zeros(1, dtype=int, device=dev),
+        pairs=wp.zeros(capacity, dtype=wp.vec2i, device=dev),
+        pair_force=wp.zeros(capacity, dtype=wp.vec3, device=dev),
+        pair_torque_i=wp.zeros(capacity, dtype=wp.vec3, device=dev),
+        pair_torque_j=wp.zeros(capacity, dtype=wp.vec3, device=dev),
+        pair_contacts=wp.zeros(capacity, dtype=int, device=dev),
+        pair_energy=wp.zeros(capacity, dtype=float, device=dev),
+        wall_force=wp.zeros(slots, dtype=wp.vec3, device=dev),
+        wall_torque=wp.zeros(slots, dtype=wp.vec3, device=dev),
+        wall_contacts=wp.zeros(slots, dtype=int, device=dev),
+        wall_energy=wp.zeros(slots, dtype=float, device=dev),
+        plane_reaction=wp.zeros(walls, dtype=wp.vec3, device=dev),
+        elastic_energy=wp.zeros(1, dtype=float, device=dev),
+        max_depth=wp.zeros(1, dtype=float, device=dev),
+    )
+
+
+__all__ = ["SceneBuilder", "ContactReduction", "DEFAULT_FRICTION_SPEED"]

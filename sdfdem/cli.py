@@ -1,0 +1,82 @@
+"""Command line: ``sdfdem run SCENE [--device cpu|cuda] [--steps N | --time T] [--json PATH] ...``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from .errors import SdfdemError
+
+
+def _run_parser(scene) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=f"sdfdem run {scene.name}", description=scene.help)
+    common = parser.add_argument_group("run")
+    common.add_argument("--device", default=None, help="cpu, cuda, cuda:N (default: the first GPU if any, else cpu)")
+    length = common.add_mutually_exclusive_group()
+    length.add_argument("--steps", type=int, default=None, help="number of time steps")
+    length.add_argument("--time", type=float, default=None, help="simulated time [s]")
+    common.add_argument("--json", default=None, metavar="PATH", help="write the run's metrics as JSON")
+    common.add_argument("--png", default=None, metavar="PATH", help="write the scene's picture(s)")
+    common.add_argument("--quiet", action="store_true", help="no progress bar, no Warp messages")
+    scene.add_arguments(parser.add_argument_group(f"scene {scene.name}"))
+    return parser
+
+
+def _summary_line(metrics: dict) -> str:
+    keys = [k for k in ("kinetic_ratio", "max_depth_over_radius", "rotational_fraction_after", "retained")
+            if k in metrics]
+    extra = ", ".join(f"{k}={metrics[k]:.6g}" for k in keys)
+    return (f"{metrics['scene']}: {metrics['steps']} steps of {metrics['dt']:g} s on {metrics['device_name']} "
+            f"in {metrics['wall_time_s']:.2f} s ({metrics['steps_per_s']:.0f} steps/s){'; ' + extra if extra else ''}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    from . import scenes as _  # noqa: F401  (fail early if the package is broken)
+    from .scenes import get_scene, names
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--quiet" in argv:
+        from .devices import quiet_warp
+
+        quiet_warp()  # before Warp initialises
+    top = argparse.ArgumentParser(prog="sdfdem", description="SDF-based DEM of irregular particles on Warp")
+    sub = top.add_subparsers(dest="command", required=True)
+    sub.add_parser("run", help="run a scene", add_help=False).add_argument("scene", choices=names())
+    sub.add_parser("list", help="list the scenes")
+    plot = sub.add_parser("plot", help="draw a scene's picture(s) from its JSON")
+    plot.add_argument("json_path")
+    plot.add_argument("png_path")
+    if argv[:1] == ["run"] and (len(argv) < 2 or argv[1].startswith("-")):
+        top.parse_args(argv + (["--help"] if len(argv) < 2 else []))
+    args, rest = top.parse_known_args(argv[:2] if argv[:1] == ["run"] else argv)
+    try:
+        if args.command == "list":
+            for name in names():
+                print(f"{name:12s} {get_scene(name).help}")
+            return 0
+        if args.command == "plot":
+            with open(args.json_path) as f:
+                metrics = json.load(f)
+            get_scene(metrics["scene"]).plot(metrics, args.png_path)
+            print(f"wrote {args.png_path}")
+            return 0
+        scene = get_scene(args.scene)
+        options = _run_parser(scene).parse_args(argv[2:])
+        from .scene import run_scene
+
+        run_opts = {k: getattr(options, k) for k in ("device", "steps", "time", "json", "png", "quiet")}
+        for k in run_opts:
+            delattr(options, k)
+        metrics = run_scene(scene, options, device=run_opts["device"], steps=run_opts["steps"],
+                            sim_time=run_opts["time"], json_path=run_opts["json"], png_path=run_opts["png"],
+                            progress=False if run_opts["quiet"] else None)
+        print(_summary_line(metrics))
+        return 0
+    except SdfdemError as exc:
+        print(f"sdfdem: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,75 @@
+"""Which physics a scene uses; each choice selects specialised kernels at build time."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, fields
+
+from .errors import InputError
+
+
+class ContactReduction(enum.Enum):
+    """How the contact points of one pair combine into the pair's force and torque."""
+
+    AVERAGE = "average"
+    """Divide by the number of contact points (paper eq. 20; the default)."""
+    SUM = "sum"
+    """Add them as they are."""
+
+
+@dataclass(frozen=True)
+class NormalForce(enum.Enum):
+    """How the Hertz force of a node inside another body's SDF is directed and sized."""
+
+    POTENTIAL = "potential"
+    """k_n d times the trilinear SDF gradient (not normalised): the exact gradient of the elastic
+    energy of the sampled field, so contact conserves energy (the default; a departure from the
+    paper, which normalises). Equal to PAPER wherever |grad SDF| = 1, e.g. on flat faces."""
+    PAPER = "paper"
+    """k_n d along the normalised gradient (paper eqs. 8 and 10); gains or loses energy where a node
+    slides over an edge or vertex of the other body, where the sampled |grad SDF| < 1."""
+
+
+@dataclass(frozen=True)
+class Features:
+    """The features a simulation compiles in. A feature that is off costs nothing at run time.
+
+    ``gravity``, ``damping``, ``friction`` and ``walls`` left as None are inferred from the scene
+    (gravity when g != 0, damping when some restitution < 1, friction when some friction > 0,
+    walls when there is a wall); True compiles a feature in although the data would not need it;
+    False for a feature that the scene's data needs is an error.
+    """
+
+    gravity: bool | None = None
+    damping: bool | None = None
+    friction: bool | None = None
+    walls: bool | None = None
+    rotation: bool = True
+    reduction: ContactReduction = ContactReduction.AVERAGE
+    normal_force: NormalForce = NormalForce.POTENTIAL
+    track_energy: bool = False
+    """Accumulate the elastic (Hertz) energy of all contacts every step."""
+    track_max_depth: bool = False
+    """Keep the largest contact depth seen since the last reset."""
+
+    def __post_init__(self):
+        for name, kind in (("reduction", ContactReduction), ("normal_force", NormalForce)):
+            value = getattr(self, name)
+            if not isinstance(value, kind):
+                try:
+                    object.__setattr__(self, name, kind(value))
+                except ValueError:
+                    allowed = [r.value for r in kind]
+                    raise InputError(f"{name} must be one of {allowed}, got {value!r}") from None
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in ("reduction", "normal_force"):
+                continue
+            inferable = f.name in ("gravity", "damping", "friction", "walls")
+            if not (isinstance(value, bool) or (inferable and value is None)):
+                allowed = "True, False or None (inferred)" if inferable else "True or False"
+                raise InputError(f"feature {f.name} must be {allowed}, got {value!r}")
+
+    def as_dict(self) -> dict:
+        return {f.name: (v.value if isinstance(v, enum.Enum) else v)
+                for f in fields(self) for v in [getattr(self, f.name)]}

@@ -1,0 +1,83 @@
+"""Materials and the contact properties of a pair of materials."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .errors import InputError
+
+
+def _finite(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"material {name} must be a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise InputError(f"material {name} must be finite, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class Material:
+    """Bulk and surface properties of a particle or wall material (SI units).
+
+    Attributes:
+        density: mass density [kg/m^3], > 0.
+        youngs_modulus: Young's modulus E [Pa], > 0.
+        poisson_ratio: Poisson's ratio nu, in (-1, 0.5).
+        restitution: coefficient of restitution e of the damping model (eq. 13), in (0, 1];
+            1 means no damping.
+        friction: Coulomb friction coefficient mu, >= 0.
+        name: label used in messages.
+    """
+
+    density: float
+    youngs_modulus: float
+    poisson_ratio: float
+    restitution: float = 1.0
+    friction: float = 0.0
+    name: str = "material"
+
+    def __post_init__(self):
+        rho = _finite("density", self.density)
+        if rho <= 0.0:
+            raise InputError(f"material {self.name!r}: density must be > 0 kg/m^3, got {self.density!r}")
+        e = _finite("youngs_modulus", self.youngs_modulus)
+        if e <= 0.0:
+            raise InputError(f"material {self.name!r}: youngs_modulus must be > 0 Pa, got {self.youngs_modulus!r}")
+        nu = _finite("poisson_ratio", self.poisson_ratio)
+        if not -1.0 < nu < 0.5:
+            raise InputError(
+                f"material {self.name!r}: poisson_ratio must lie in (-1, 0.5) (0.5 is incompressible, "
+                f"where the Hertz modulus diverges), got {self.poisson_ratio!r}"
+            )
+        eps = _finite("restitution", self.restitution)
+        if not 0.0 < eps <= 1.0:
+            raise InputError(
+                f"material {self.name!r}: restitution must lie in (0, 1] (1 = elastic), got {self.restitution!r}"
+            )
+        mu = _finite("friction", self.friction)
+        if mu < 0.0:
+            raise InputError(f"material {self.name!r}: friction must be >= 0, got {self.friction!r}")
+        for field_name, v in (("density", rho), ("youngs_modulus", e), ("poisson_ratio", nu),
+                              ("restitution", eps), ("friction", mu)):
+            object.__setattr__(self, field_name, v)
+
+    @property
+    def shear_modulus(self) -> float:
+        """G = E / (2 (1 + nu)) [Pa]."""
+        return self.youngs_modulus / (2.0 * (1.0 + self.poisson_ratio))
+
+
+def effective_modulus(a: Material, b: Material) -> float:
+    """Hertz effective modulus E*, with 1/E* = (1 - nu_a^2)/E_a + (1 - nu_b^2)/E_b [Pa]."""
+    return 1.0 / ((1.0 - a.poisson_ratio**2) / a.youngs_modulus + (1.0 - b.poisson_ratio**2) / b.youngs_modulus)
+
+
+def damping_ratio(restitution: float) -> float:
+    """beta = -ln(e) / sqrt(ln(e)^2 + pi^2) >= 0 of eq. 13 (0 for e = 1)."""
+    if restitution >= 1.0:
+        return 0.0
+    ln_e = math.log(restitution)
+    return -ln_e / math.sqrt(ln_e * ln_e + math.pi * math.pi)

@@ -1,0 +1,159 @@
+"""Model (static per-run arrays), State (per-step arrays) and Contacts (fixed-capacity buffers).
+
+All arrays are Warp arrays on the simulation device, in SI units. Particles are indexed
+0..N-1, shapes 0..S-1, materials 0..M-1, planes 0..W-1. Orientations are unit quaternions in
+Warp's (x, y, z, w) order, rotating body-frame vectors into the world frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from .features import Features
+
+
+@dataclass(eq=False)
+class Model:
+    """Everything that stays fixed during a run (shapes, materials, particle properties, walls)."""
+
+    device: wp.Device
+    features: Features
+    shapes: list
+    """The :class:`~sdfdem.Shape` objects, index = shape id."""
+    materials: list
+    """The :class:`~sdfdem.Material` objects, index = material id."""
+    particle_count: int
+    plane_count: int
+    max_nodes: int
+    """Largest surface-node count of any shape (the narrow phase's per-pair stride)."""
+    max_radius: float
+    """Largest bounding radius of any particle [m] (sets the hash-grid cell, 2 max R)."""
+    gravity: np.ndarray
+    """Gravitational acceleration [m/s^2], shape (3,)."""
+    friction_speed: float
+    """Regularisation speed v_eps of Coulomb friction (eq. 17) [m/s]."""
+
+    # shapes
+    sdf_values: wp.array
+    """All shapes' SDF grids, concatenated [m], float32, shape (sum of grid sizes,)."""
+    shape_sdf_offset: wp.array
+    """Start of each shape's grid in ``sdf_values``, int32, shape (S,)."""
+    shape_sdf_dims: wp.array
+    """Grid nodes per axis (nx, ny, nz), vec3i, shape (S,)."""
+    shape_sdf_origin: wp.array
+    """Body-frame position of grid node (0, 0, 0) [m], vec3, shape (S,)."""
+    shape_sdf_dx: wp.array
+    """Grid spacing [m], float32, shape (S,)."""
+    shape_node_start: wp.array
+    """Start of each shape's nodes in ``node_position``, int32, shape (S,)."""
+    shape_node_count: wp.array
+    """Surface nodes per shape, int32, shape (S,)."""
+    node_position: wp.array
+    """Surface nodes of all shapes in their body frames [m], vec3, shape (sum of node counts,)."""
+
+    # materials (pair tables, row-major over (material a, material b))
+    material_pair_e_star: wp.array
+    """Hertz effective modulus E* of each material pair [Pa], float32, shape (M*M,)."""
+    material_pair_damping: wp.array
+    """Damping ratio beta = -ln e / sqrt(ln^2 e + pi^2) of each pair [1], float32, shape (M*M,)."""
+    material_pair_friction: wp.array
+    """Friction coefficient mu of each pair [1], float32, shape (M*M,)."""
+
+    # particles
+    particle_shape: wp.array
+    """Shape id of each particle, int32, shape (N,)."""
+    particle_material: wp.array
+    """Material id of each particle, int32, shape (N,)."""
+    particle_mass: wp.array
+    """Mass [kg], float32, shape (N,)."""
+    particle_inv_mass: wp.array
+    """1 / mass [1/kg], float32, shape (N,)."""
+    particle_inertia: wp.array
+    """Principal moments of inertia [kg m^2], vec3, shape (N,)."""
+    particle_inv_inertia: wp.array
+    """Inverse principal moments [1/(kg m^2)], vec3, shape (N,)."""
+    particle_radius: wp.array
+    """Bounding-sphere radius R (eq. 4) [m], float32, shape (N,)."""
+
+    # walls
+    plane_point: wp.array
+    """A point on each plane [m], vec3, shape (max(W, 1),)."""
+    plane_normal: wp.array
+    """Unit normal of each plane, pointing into the domain, vec3, shape (max(W, 1),)."""
+    plane_material: wp.array
+    """Material id of each plane, int32, shape (max(W, 1),)."""
+    plane_active: wp.array
+    """1 while a plane takes part, 0 once removed (gates), int32, shape (max(W, 1),)."""
+    plane_names: list
+
+    # host copies of per-particle constants, for energies and outputs
+    mass_host: np.ndarray
+    """Particle masses [kg], float64, shape (N,)."""
+
+
+@dataclass(eq=False)
+class State:
+    """The per-step state of the particles."""
+
+    position: wp.array
+    """Centre-of-mass positions [m], vec3, shape (N,)."""
+    orientation: wp.array
+    """Body-to-world rotations, unit quaternions (x, y, z, w), quat, shape (N,)."""
+    velocity: wp.array
+    """Centre-of-mass velocities [m/s], vec3, shape (N,)."""
+    angular_momentum: wp.array
+    """Angular momenta about the centre, world frame [kg m^2/s], vec3, shape (N,)."""
+    angular_velocity: wp.array
+    """Angular velocities, world frame [rad/s], vec3, shape (N,) (derived from L and q)."""
+    force: wp.array
+    """Contact force on each particle at the current positions [N], vec3, shape (N,)."""
+    torque: wp.array
+    """Contact torque about each centre, world frame [N m], vec3, shape (N,)."""
+
+    FIELDS = ("position", "orientation", "velocity", "angular_momentum", "angular_velocity", "force", "torque")
+
+    def copy_from(self, other: State) -> None:
+        for name in self.FIELDS:
+            wp.copy(getattr(self, name), getattr(other, name))
+
+    def clone(self) -> State:
+        return State(**{name: wp.clone(getattr(self, name)) for name in self.FIELDS})
+
+
+@dataclass(eq=False)
+class Contacts:
+    """Fixed-capacity contact buffers, sized once at build time (no allocation during a step)."""
+
+    pair_capacity: int
+    """Most candidate pairs one step may hold; raise ``pair_capacity`` at build on overflow."""
+    pair_count: wp.array
+    """Candidate pairs found this step (may exceed the capacity: overflow), int32, shape (1,)."""
+    pairs: wp.array
+    """Particle ids (i, j), i < j, of each candidate pair, vec2i, shape (pair_capacity,)."""
+    pair_force: wp.array
+    """Summed contact force on particle j of each pair [N], vec3, shape (pair_capacity,)."""
+    pair_torque_i: wp.array
+    """Summed contact torque on particle i about its centre [N m], vec3, shape (pair_capacity,)."""
+    pair_torque_j: wp.array
+    """Summed contact torque on particle j about its centre [N m], vec3, shape (pair_capacity,)."""
+    pair_contacts: wp.array
+    """Contact points of each pair this step, int32, shape (pair_capacity,)."""
+    pair_energy: wp.array
+    """Summed Hertz energy of each pair's contact points [J], float32, shape (pair_capacity,)."""
+    wall_force: wp.array
+    """Per (particle, plane) summed contact force [N], vec3, shape (N * max(W, 1),)."""
+    wall_torque: wp.array
+    """Per (particle, plane) summed torque [N m], vec3, shape (N * max(W, 1),)."""
+    wall_contacts: wp.array
+    """Per (particle, plane) contact points, int32, shape (N * max(W, 1),)."""
+    wall_energy: wp.array
+    """Per (particle, plane) summed Hertz energy [J], float32, shape (N * max(W, 1),)."""
+    plane_reaction: wp.array
+    """Force of the particles on each plane this step [N], vec3, shape (max(W, 1),)."""
+    elastic_energy: wp.array
+    """Elastic energy of all contacts this step (``track_energy``) [J], float32, shape (1,)."""
+    max_depth: wp.array
+    """Largest contact depth since the last reset (``track_max_depth``) [m], float32, shape (1,)."""

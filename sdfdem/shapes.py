@@ -1,0 +1,332 @@
+"""Particle shapes: a closed triangle mesh in its principal body frame, its mass properties, its SDF.
+
+A :class:`Shape` is built once and shared by every particle of that type. Construction
+
+1. validates the mesh (closed, consistently wound, outward, no degenerate faces; :class:`MeshError`
+   otherwise, or an explicit ``repair=True``),
+2. re-centres it on its centre of mass and rotates it to its principal axes of inertia
+   (body frame; the paper's frame Γ), using trimesh's closed-mesh volume integrals,
+3. records the bounding-sphere radius R = max |vertex| (paper eq. 4) and the surface nodes
+   (the vertices),
+4. on :meth:`Shape.sdf`, samples the exact signed distance to the mesh on a regular grid of
+   spacing ``dx`` with Warp's mesh queries on the chosen device.
+
+Sign convention: the SDF is **negative inside** the particle and positive outside (the paper uses
+the opposite sign; depth = -SDF). All lengths are in metres.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+
+from .errors import InputError, MeshError
+
+#: Default SDF resolution: grid cells across the longest side of the shape's bounding box.
+DEFAULT_CELLS_ACROSS = 64
+#: SDF grid margin around the mesh's bounding box, in cells (>= 1 keeps trilinear stencils valid).
+SDF_MARGIN_CELLS = 2
+
+
+@dataclass(frozen=True)
+class SdfGrid:
+    """A shape's signed distance field sampled on a regular grid (body frame).
+
+    Node (ix, iy, iz) sits at ``origin + dx * (ix, iy, iz)``.
+    """
+
+    values: np.ndarray
+    """Signed distance at the grid nodes [m], float32, shape (nx, ny, nz); negative inside."""
+    origin: np.ndarray
+    """Body-frame position of node (0, 0, 0) [m], shape (3,)."""
+    dx: float
+    """Grid spacing [m]."""
+
+    @property
+    def dims(self) -> tuple[int, int, int]:
+        return tuple(int(n) for n in self.values.shape)
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.values.nbytes)
+
+
+@dataclass(eq=False)
+class Shape:
+    """A rigid particle shape in its principal body frame. Build it with the class methods.
+
+    Mass properties are per unit density; a particle's mass is ``material.density * volume``.
+    """
+
+    name: str
+    vertices: np.ndarray
+    """Mesh vertices in the body frame [m], float64, shape (V, 3)."""
+    faces: np.ndarray
+    """Triangles as vertex indices, outward (counter-clockwise) winding, int32, shape (F, 3)."""
+    volume: float
+    """Enclosed volume [m^3]."""
+    principal_inertia: np.ndarray
+    """Principal moments of inertia per unit density [m^5], shape (3,), about the body axes."""
+    bounding_radius: float
+    """Radius of the bounding sphere about the centre of mass, max |vertex| (paper eq. 4) [m]."""
+    source_center: np.ndarray
+    """Centre of mass in the coordinates of the input mesh [m], shape (3,)."""
+    source_rotation: np.ndarray
+    """Rotation from body to input-mesh axes, shape (3, 3): ``x_input = source_center + R @ x_body``."""
+    dx: float
+    """SDF grid spacing [m]."""
+    nodes: np.ndarray = field(repr=False, default=None)
+    """Surface sampling nodes in the body frame [m], float64, shape (N, 3); the vertices by default."""
+    _sdf: SdfGrid | None = field(default=None, repr=False)
+
+    def __post_init__(self):
+        if self.nodes is None:
+            self.nodes = self.vertices.copy()
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def from_trimesh(
+        cls,
+        mesh: trimesh.Trimesh,
+        *,
+        name: str = "mesh",
+        repair: bool = False,
+        dx: float | None = None,
+        cells_across: int = DEFAULT_CELLS_ACROSS,
+    ) -> Shape:
+        """Make a shape from a trimesh mesh (copied; the input is not modified).
+
+        Args:
+            mesh: a closed triangle mesh.
+            name: label used in messages and outputs.
+            repair: fix what trimesh can fix (merge duplicate vertices, drop degenerate faces,
+                make winding consistent and outward, fill small holes) instead of refusing.
+            dx: SDF grid spacing [m]; default ``longest bounding-box side / cells_across``.
+            cells_across: SDF resolution used when ``dx`` is not given.
+        """
+        mesh = _checked_mesh(mesh.copy(), name, repair)
+        center = np.asarray(mesh.center_mass, dtype=np.float64)
+        rotation = _principal_axes(np.asarray(mesh.moment_inertia, dtype=np.float64))
+        vertices = (np.asarray(mesh.vertices, dtype=np.float64) - center) @ rotation
+        body = trimesh.Trimesh(vertices, mesh.faces, process=False)
+        inertia = np.asarray(body.moment_inertia, dtype=np.float64)
+        extent = float(np.max(vertices.max(0) - vertices.min(0)))
+        if dx is None:
+            if int(cells_across) < 4:
+                raise InputError(f"shape {name!r}: cells_across must be >= 4, got {cells_across}")
+            dx = extent / int(cells_across)
+        if not np.isfinite(dx) or dx <= 0.0:
+            raise InputError(f"shape {name!r}: SDF spacing dx must be a positive length in metres, got {dx!r}")
+        if dx > extent / 4.0:
+            raise InputError(
+                f"shape {name!r}: SDF spacing dx={dx:.4g} m is coarser than a quarter of the shape's size "
+                f"({extent:.4g} m); use dx <= {extent / 16.0:.3g} m (16 cells across) or leave dx unset"
+            )
+        return cls(
+            name=name,
+            vertices=vertices,
+            faces=np.asarray(mesh.faces, dtype=np.int32),
+            volume=float(body.volume),
+            principal_inertia=np.diag(inertia).copy(),
+            bounding_radius=float(np.max(np.linalg.norm(vertices, axis=1))),
+            source_center=center,
+            source_rotation=rotation,
+            dx=float(dx),
+        )
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike, *, name: str | None = None, scale: float = 1.0, **kwargs) -> Shape:
+        """Load a closed mesh from any file trimesh reads (OBJ, STL, PLY, OFF, GLB, ...).
+
+        Args:
+            path: the mesh file.
+            name: label; defaults to the file's stem.
+            scale: factor applied to the file's coordinates to get metres (e.g. 0.001 for mm).
+            **kwargs: passed to :meth:`from_trimesh` (``repair``, ``dx``, ``cells_across``).
+        """
+        path = os.fspath(path)
+        if not os.path.isfile(path):
+            raise InputError(f"mesh file {path!r} does not exist")
+        try:
+            loaded = trimesh.load(path, force="mesh", process=True)
+        except Exception as exc:  # trimesh raises many types for unreadable files
+            raise MeshError(f"mesh file {path!r} could not be read by trimesh: {exc}") from exc
+        if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+            raise MeshError(f"mesh file {path!r} holds no triangles")
+        if scale != 1.0:
+            loaded.apply_scale(float(scale))
+        return cls.from_trimesh(loaded, name=name or os.path.splitext(os.path.basename(path))[0], **kwargs)
+
+    @classmethod
+    def icosphere(cls, radius: float, subdivisions: int = 2, **kwargs) -> Shape:
+        """Geodesic sphere: an icosahedron subdivided ``subdivisions`` times, vertices on the sphere.
+
+        Level 2 has 162 vertices and 320 faces (the paper's sphere).
+        """
+        _positive("icosphere radius", radius)
+        mesh = trimesh.creation.icosphere(subdivisions=int(subdivisions), radius=float(radius))
+        return cls.from_trimesh(mesh, name=kwargs.pop("name", f"icosphere{subdivisions}"), **kwargs)
+
+    @classmethod
+    def paper_icosahedron(cls, radius: float, **kwargs) -> Shape:
+        """The paper's "icosahedron": an icosahedron with each face split in four, kept flat.
+
+        42 vertices and 80 faces; scaled so that the bounding radius (max |vertex|) is ``radius``.
+        """
+        _positive("icosahedron radius", radius)
+        base = trimesh.creation.icosahedron()
+        vertices, faces = trimesh.remesh.subdivide(base.vertices, base.faces)
+        vertices = vertices * (float(radius) / np.max(np.linalg.norm(vertices, axis=1)))
+        mesh = trimesh.Trimesh(vertices, faces, process=True)
+        return cls.from_trimesh(mesh, name=kwargs.pop("name", "paper_icosahedron"), **kwargs)
+
+    @classmethod
+    def ellipsoid(cls, a: float, b: float, c: float, subdivisions: int = 2, **kwargs) -> Shape:
+        """Ellipsoid with semi-axes a, b, c along x, y, z: a unit icosphere scaled per axis."""
+        for label, value in (("a", a), ("b", b), ("c", c)):
+            _positive(f"ellipsoid semi-axis {label}", value)
+        mesh = trimesh.creation.icosphere(subdivisions=int(subdivisions), radius=1.0)
+        mesh.apply_scale([float(a), float(b), float(c)])
+        return cls.from_trimesh(mesh, name=kwargs.pop("name", "ellipsoid"), **kwargs)
+
+    @classmethod
+    def box(cls, lx: float, ly: float, lz: float, **kwargs) -> Shape:
+        """Rectangular box with side lengths lx, ly, lz (12 triangles)."""
+        for label, value in (("lx", lx), ("ly", ly), ("lz", lz)):
+            _positive(f"box side {label}", value)
+        mesh = trimesh.creation.box(extents=(float(lx), float(ly), float(lz)))
+        return cls.from_trimesh(mesh, name=kwargs.pop("name", "box"), **kwargs)
+
+    # ------------------------------------------------------------------ derived data
+    @property
+    def trimesh(self) -> trimesh.Trimesh:
+        """The body-frame mesh as a trimesh object (a new copy on every call)."""
+        return trimesh.Trimesh(self.vertices.copy(), self.faces.copy(), process=False)
+
+    @property
+    def node_count(self) -> int:
+        return int(self.nodes.shape[0])
+
+    def sdf(self, device=None) -> SdfGrid:
+        """The shape's SDF grid, built on ``device`` on first use (then cached).
+
+        The grid covers the mesh's bounding box plus ``SDF_MARGIN_CELLS`` cells on every side, centred
+        on the box (so symmetric shapes get symmetric grids); each
+        node holds the exact signed distance to the triangle mesh (Warp BVH closest-point query;
+        sign from the generalised winding number, robust for non-convex shapes).
+        """
+        if self._sdf is None:
+            # an even number of nodes per axis, placed symmetrically about the bounding-box centre:
+            # a mirror-symmetric shape gets a mirror-symmetric grid whose symmetry planes pass
+            # through cell centres, where the trilinear gradient is a central difference (a node
+            # on a grid plane would take a one-sided gradient and tilt the normal at creases)
+            vmin, vmax = self.vertices.min(0), self.vertices.max(0)
+            half_cells = np.ceil(0.5 * (vmax - vmin) / self.dx - 1e-9).astype(np.int64) + SDF_MARGIN_CELLS
+            dims = 2 * half_cells
+            lo = 0.5 * (vmin + vmax) - (half_cells - 0.5) * self.dx
+            values = _build_sdf_grid(self.vertices, self.faces, lo, self.dx, dims, device)
+            self._sdf = SdfGrid(values=values, origin=lo, dx=self.dx)
+        return self._sdf
+
+    def __repr__(self) -> str:
+        return (
+            f"Shape({self.name!r}, vertices={len(self.vertices)}, faces={len(self.faces)}, "
+            f"volume={self.volume:.4g} m^3, R={self.bounding_radius:.4g} m, dx={self.dx:.3g} m)"
+        )
+
+
+# ---------------------------------------------------------------------- helpers
+def _positive(label: str, value) -> None:
+    if not isinstance(value, (int, float, np.floating, np.integer)) or not np.isfinite(value) or value <= 0:
+        raise InputError(f"{label} must be a positive finite length in metres, got {value!r}")
+
+
+def _checked_mesh(mesh: trimesh.Trimesh, name: str, repair: bool) -> trimesh.Trimesh:
+    """Validate (or, with ``repair``, fix) a mesh so that it bounds a solid with outward faces."""
+    if not np.all(np.isfinite(mesh.vertices)):
+        raise MeshError(f"mesh {name!r} has non-finite vertex coordinates; fix the file")
+    mesh.merge_vertices()
+    scale = float(np.max(mesh.extents)) if len(mesh.vertices) else 0.0
+    if scale <= 0.0:
+        raise MeshError(f"mesh {name!r} has zero extent; it holds no solid")
+    areas = mesh.area_faces
+    degenerate = areas <= (1e-12 * scale * scale)
+    if np.any(degenerate):
+        if not repair:
+            raise MeshError(
+                f"mesh {name!r} has {int(degenerate.sum())} degenerate (zero-area) faces, e.g. face "
+                f"{int(np.argmax(degenerate))}; remove them or pass repair=True"
+            )
+        mesh.update_faces(~degenerate)
+        mesh.remove_unreferenced_vertices()
+    if repair:
+        trimesh.repair.fix_winding(mesh)
+        if not mesh.is_watertight:
+            trimesh.repair.fill_holes(mesh)
+    if not mesh.is_watertight:
+        edges = trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1)
+        raise MeshError(
+            f"mesh {name!r} is not closed: {len(edges)} edges belong to only one face "
+            f"({len(mesh.faces)} faces in all); close the holes in the mesh"
+            + ("" if repair else ", or pass repair=True to let trimesh fill them")
+        )
+    if not mesh.is_winding_consistent:
+        raise MeshError(
+            f"mesh {name!r} has inconsistent face winding (some faces point inwards); "
+            "fix the orientation or pass repair=True"
+        )
+    volume = float(mesh.volume)
+    if abs(volume) <= 1e-12 * scale**3:
+        raise MeshError(f"mesh {name!r} encloses zero volume ({volume:.3g} m^3); it is not a solid")
+    if volume < 0.0:
+        if not repair:
+            raise MeshError(
+                f"mesh {name!r} is inside-out: its faces are wound clockwise seen from outside "
+                f"(signed volume {volume:.4g} m^3); flip the faces or pass repair=True"
+            )
+        mesh.invert()
+    return mesh
+
+
+def _principal_axes(inertia: np.ndarray) -> np.ndarray:
+    """Rotation whose columns are the principal axes of ``inertia`` (det +1).
+
+    When the tensor is already diagonal (to 1e-10 of its trace) the input axes are kept, so that
+    symmetric built-in shapes are not spun by round-off in a degenerate eigenbasis.
+    """
+    off = inertia - np.diag(np.diag(inertia))
+    if np.max(np.abs(off)) <= 1e-10 * np.trace(inertia):
+        return np.eye(3)
+    _, vectors = np.linalg.eigh(inertia)
+    if np.linalg.det(vectors) < 0.0:
+        vectors[:, 2] *= -1.0
+    return vectors
+
+
+def _build_sdf_grid(vertices, faces, origin, dx, dims, device) -> np.ndarray:
+    """Exact signed distance to the mesh at every grid node, computed on ``device``; (nx, ny, nz)."""
+    import warp as wp
+
+    from .devices import resolve_device
+    from .kernels.sdf import build_sdf_kernel
+
+    dev = device if isinstance(device, wp.Device) else resolve_device(device)
+    nx, ny, nz = (int(n) for n in dims)
+    mesh = wp.Mesh(
+        points=wp.array(np.asarray(vertices, dtype=np.float32), dtype=wp.vec3, device=dev),
+        indices=wp.array(np.asarray(faces, dtype=np.int32).ravel(), dtype=wp.int32, device=dev),
+        support_winding_number=True,
+    )
+    values = wp.empty(nx * ny * nz, dtype=float, device=dev)
+    max_dist = float(4.0 * np.linalg.norm(np.asarray(dims) * dx))
+    wp.launch(
+        build_sdf_kernel,
+        dim=nx * ny * nz,
+        inputs=[mesh.id, wp.vec3(*np.asarray(origin, dtype=np.float32)), float(dx), nx, ny, max_dist],
+        outputs=[values],
+        device=dev,
+    )
+    return values.numpy().reshape(nz, ny, nx).transpose(2, 1, 0).copy()

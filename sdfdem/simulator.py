@@ -1,0 +1,317 @@
+"""The Simulator: runs the step (paper fig. 4) on a device and hands results back as numpy.
+
+One step::
+
+    integrate_begin   half kick with last forces, drift (positions, orientations)
+    broad phase       hash grid on centres -> candidate pairs (bounding spheres overlap)
+    narrow phase      nodes of each body in the other's SDF -> contact forces into pair sums
+    walls             nodes against planes -> per (particle, plane) sums     [only with walls]
+    reduce            pair / wall sums averaged (eq. 20) or summed -> particle force, torque
+    integrate_end     half kick with the new forces
+
+On CUDA (and, with Warp's CPU graphs, on the CPU) the step is captured once as a graph and
+replayed. Host copies happen only when results are read or every ``check_interval`` steps, when
+the pair counter is checked for overflow.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from .errors import CapacityError, SimulationError
+from .features import ContactReduction, NormalForce
+from .kernels.broad_phase import find_pairs_kernel
+from .kernels.integrate import make_integrate_kernels
+from .kernels.narrow_phase import make_narrow_phase_kernel
+from .kernels.pair_reduce import make_pair_reduce_kernel
+from .kernels.walls import make_plane_contact_kernel, make_plane_reduce_kernel
+from .model import Contacts, Model, State
+
+
+def _grid_dim(n: int) -> int:
+    """Hash-grid buckets per axis: about 2 cbrt(N), within [8, 128]."""
+    return int(min(128, max(8, 2 * round(n ** (1.0 / 3.0)))))
+
+
+class Simulator:
+    """A built scene on a device. Create it with :meth:`SceneBuilder.build`."""
+
+    def __init__(self, model: Model, state: State, contacts: Contacts, *, dt: float, use_graph: bool | None,
+                 check_interval: int):
+        self.model = model
+        self.state = state
+        self.contacts = contacts
+        self.dt = float(dt)
+        self.device = model.device
+        self.check_interval = int(check_interval)
+        self.step_count = 0
+        self.use_graph = True if use_graph is None else bool(use_graph)
+        f = model.features
+        self._integrate_begin, self._integrate_end = make_integrate_kernels(f.gravity, f.rotation)
+        self._narrow = make_narrow_phase_kernel(
+            f.damping, f.friction, f.rotation, f.normal_force == NormalForce.POTENTIAL, f.track_energy,
+            f.track_max_depth
+        )
+        average = f.reduction == ContactReduction.AVERAGE
+        self._reduce = make_pair_reduce_kernel(average, f.rotation, f.track_energy)
+        if f.walls:
+            self._plane_contacts = make_plane_contact_kernel(
+                f.damping, f.friction, f.rotation, f.track_energy, f.track_max_depth
+            )
+            self._plane_reduce = make_plane_reduce_kernel(average, f.rotation, f.track_energy)
+        self._grid_cell = 2.0 * model.max_radius
+        dim = _grid_dim(model.particle_count)
+        self._grid = wp.HashGrid(dim, dim, dim, device=self.device)
+        self._grid.reserve(model.particle_count)
+        # threads that stride over the (pair, direction, node) work items: one on the CPU (kernels
+        # run serially there), enough to fill the GPU on CUDA
+        self._threads = 1 if self.device.is_cpu else int(self.device.sm_count) * 2048
+        self._graph = None
+        self._launched = None
+        self._kernels_per_step = []
+        self._checkpoint = state.clone()
+        self._checkpoint_step = 0
+        self._compute_forces()  # forces of the initial configuration, for the first half kick
+        self._check("initial configuration")
+        self._save_checkpoint()
+
+    # ------------------------------------------------------------------ the step
+    def _compute_forces(self) -> None:
+        m, s, c, f = self.model, self.state, self.contacts, self.model.features
+        dev = self.device
+        c.pair_count.zero_()
+        if f.track_energy:
+            c.elastic_energy.zero_()
+        self._grid.build(s.position, self._grid_cell)
+        if self._launched is not None:
+            self._launched.append("hash_grid_build")
+        self._launch(
+            find_pairs_kernel,
+            dim=m.particle_count,
+            inputs=[self._grid.id, m.particle_radius, self._grid_cell, c.pair_capacity, s.position],
+            outputs=[c.pair_count, c.pairs, c.pair_force, c.pair_torque_i, c.pair_torque_j, c.pair_contacts,
+                     c.pair_energy],
+        )
+        self._launch(
+            self._narrow,
+            dim=self._threads,
+            inputs=[m.sdf_values, m.shape_sdf_offset, m.shape_sdf_dims, m.shape_sdf_origin, m.shape_sdf_dx,
+                    m.shape_node_start, m.shape_node_count, m.node_position, m.particle_shape, m.particle_material,
+                    m.particle_radius, m.particle_mass, len(m.materials), m.material_pair_e_star,
+                    m.material_pair_damping, m.material_pair_friction, m.friction_speed, m.max_nodes,
+                    c.pair_capacity, self._threads, s.position, s.orientation, s.velocity, s.angular_velocity,
+                    c.pair_count, c.pairs],
+            outputs=[c.pair_force, c.pair_torque_i, c.pair_torque_j, c.pair_contacts, c.pair_energy, c.max_depth],
+        )
+        self._launch(
+            self._reduce,
+            dim=self._threads,
+            inputs=[c.pair_capacity, self._threads, c.pair_count, c.pairs, c.pair_force, c.pair_torque_i,
+                    c.pair_torque_j, c.pair_contacts, c.pair_energy],
+            outputs=[s.force, s.torque, c.elastic_energy],
+        )
+        if f.walls:
+            c.plane_reaction.zero_()
+            self._launch(
+                self._plane_contacts,
+                dim=m.particle_count * m.max_nodes,
+                inputs=[m.shape_node_start, m.shape_node_count, m.node_position, m.particle_shape,
+                        m.particle_material, m.particle_radius, m.particle_mass, len(m.materials),
+                        m.material_pair_e_star, m.material_pair_damping, m.material_pair_friction, m.friction_speed,
+                        m.max_nodes, m.plane_count, m.plane_point, m.plane_normal, m.plane_material,
+                        m.plane_active, s.position, s.orientation, s.velocity, s.angular_velocity],
+                outputs=[c.wall_force, c.wall_torque, c.wall_contacts, c.wall_energy, c.max_depth],
+            )
+            self._launch(
+                self._plane_reduce,
+                dim=m.particle_count,
+                inputs=[m.plane_count, c.wall_force, c.wall_torque, c.wall_contacts, c.wall_energy],
+                outputs=[s.force, s.torque, c.plane_reaction, c.elastic_energy],
+            )
+
+    def _launch_step(self) -> None:
+        m, s = self.model, self.state
+        g = wp.vec3(*m.gravity.astype(np.float32))
+        self._launch(
+            self._integrate_begin,
+            dim=m.particle_count,
+            inputs=[self.dt, g, m.particle_inv_mass, m.particle_inv_inertia, s.position, s.orientation, s.velocity,
+                    s.angular_momentum, s.angular_velocity, s.force, s.torque],
+        )
+        self._compute_forces()
+        self._launch(
+            self._integrate_end,
+            dim=m.particle_count,
+            inputs=[self.dt, g, m.particle_inv_mass, m.particle_inv_inertia, s.orientation, s.velocity,
+                    s.angular_momentum, s.angular_velocity, s.force, s.torque],
+        )
+
+    def _launch(self, kernel, dim: int, inputs, outputs=()) -> None:
+        if self._launched is not None:
+            self._launched.append(kernel.key.split("__")[-1])
+        wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device)
+
+    @property
+    def kernels_per_step(self) -> list[str]:
+        """Names of the kernels one step launches, in order (recorded on the first step)."""
+        return list(self._kernels_per_step)
+
+    def _run_steps(self, n: int) -> None:
+        if not self._kernels_per_step and n > 0:
+            self._launched = []
+            self._launch_step()  # first step eagerly: compiles and loads every kernel before capture
+            self._kernels_per_step, self._launched = self._launched, None
+            n -= 1
+        if not self.use_graph:
+            for _ in range(n):
+                self._launch_step()
+            return
+        if self._graph is None and n > 0:
+            with wp.ScopedCapture(device=self.device) as capture:  # records only; nothing runs yet
+                self._launch_step()
+            self._graph = capture.graph
+        for _ in range(n):
+            wp.capture_launch(self._graph)
+
+    def step(self, steps: int = 1) -> None:
+        """Advance ``steps`` time steps, checking buffers every ``check_interval`` steps.
+
+        Raises:
+            CapacityError: the pair buffer overflowed; the state is rolled back to the last
+                checked step (``step_count`` says which) and the message names the capacity to set.
+        """
+        steps = int(steps)
+        if steps < 0:
+            raise ValueError(f"steps must be >= 0, got {steps}")
+        while steps > 0:
+            chunk = min(steps, self.check_interval - (self.step_count % self.check_interval))
+            self._run_steps(chunk)
+            self.step_count += chunk
+            steps -= chunk
+            if self.step_count % self.check_interval == 0 or steps == 0:
+                self._check(f"steps {self._checkpoint_step + 1}..{self.step_count}")
+                self._save_checkpoint()
+
+    # ------------------------------------------------------------------ checks
+    def _save_checkpoint(self) -> None:
+        self._checkpoint.copy_from(self.state)
+        self._checkpoint_step = self.step_count
+
+    def _check(self, where: str) -> None:
+        found = int(self.contacts.pair_count.numpy()[0])
+        if found > self.contacts.pair_capacity:
+            self.state.copy_from(self._checkpoint)
+            bad_step = self.step_count
+            self.step_count = self._checkpoint_step
+            raise CapacityError(
+                f"pair buffer overflow in {where}: {found} candidate pairs needed, capacity is "
+                f"{self.contacts.pair_capacity}; build with pair_capacity >= {int(found * 1.25) + 1} "
+                f"(the state was rolled back from step {bad_step} to step {self.step_count}, "
+                "the last step checked without overflow)"
+            )
+
+    # ------------------------------------------------------------------ results
+    @property
+    def time(self) -> float:
+        """Simulated time [s]."""
+        return self.step_count * self.dt
+
+    def positions(self) -> np.ndarray:
+        """Centre-of-mass positions [m], float64, shape (N, 3)."""
+        return self.state.position.numpy().astype(np.float64)
+
+    def orientations(self) -> np.ndarray:
+        """Body-to-world unit quaternions (x, y, z, w), float64, shape (N, 4)."""
+        return self.state.orientation.numpy().astype(np.float64)
+
+    def velocities(self) -> np.ndarray:
+        """Centre-of-mass velocities [m/s], float64, shape (N, 3)."""
+        return self.state.velocity.numpy().astype(np.float64)
+
+    def angular_velocities(self) -> np.ndarray:
+        """Angular velocities in the world frame [rad/s], float64, shape (N, 3)."""
+        return self.state.angular_velocity.numpy().astype(np.float64)
+
+    def angular_momenta(self) -> np.ndarray:
+        """Angular momenta about each centre, world frame [kg m^2/s], float64, shape (N, 3)."""
+        return self.state.angular_momentum.numpy().astype(np.float64)
+
+    def forces(self) -> np.ndarray:
+        """Contact forces at the current positions [N], float64, shape (N, 3) (gravity excluded)."""
+        return self.state.force.numpy().astype(np.float64)
+
+    def torques(self) -> np.ndarray:
+        """Contact torques about the centres, world frame [N m], float64, shape (N, 3)."""
+        return self.state.torque.numpy().astype(np.float64)
+
+    def masses(self) -> np.ndarray:
+        """Particle masses [kg], float64, shape (N,)."""
+        return self.model.mass_host.copy()
+
+    def plane_reactions(self) -> np.ndarray:
+        """Force of the particles on each plane at the current positions [N], shape (W, 3)."""
+        if not self.model.features.walls:
+            return np.zeros((0, 3))
+        return self.contacts.plane_reaction.numpy().astype(np.float64)[: self.model.plane_count]
+
+    def set_plane_active(self, plane: int, active: bool) -> None:
+        """Switch a plane wall on or off (a gate); takes effect from the next step."""
+        if not 0 <= int(plane) < self.model.plane_count:
+            raise ValueError(f"plane {plane!r} does not exist; planes are 0..{self.model.plane_count - 1}")
+        a = self.model.plane_active.numpy()
+        a[int(plane)] = 1 if active else 0
+        self.model.plane_active.assign(a)
+
+    def pair_count(self) -> int:
+        """Candidate pairs (bounding spheres overlapping) at the current positions."""
+        return int(self.contacts.pair_count.numpy()[0])
+
+    def contact_count(self) -> int:
+        """Particle-particle contact points (nodes inside another body) at the current positions."""
+        n = min(self.pair_count(), self.contacts.pair_capacity)
+        return int(self.contacts.pair_contacts.numpy()[:n].sum())
+
+    def max_depth(self) -> float:
+        """Largest contact depth since the last :meth:`reset_max_depth` [m] (``track_max_depth``)."""
+        if not self.model.features.track_max_depth:
+            raise SimulationError("max_depth() needs Features(track_max_depth=True) at build")
+        return float(self.contacts.max_depth.numpy()[0])
+
+    def reset_max_depth(self) -> None:
+        self.contacts.max_depth.zero_()
+
+    def energies(self) -> dict:
+        """Energies of the current state [J].
+
+        Keys: ``translational`` (1/2 m v^2), ``rotational`` (1/2 omega . L), ``kinetic`` (their
+        sum), ``gravitational`` (-m g . x, zero at the origin), ``elastic`` (Hertz energy of all
+        contacts, with the pair rule applied; None unless ``track_energy``), ``total`` (the sum of
+        all that are defined).
+        """
+        mass = self.model.mass_host
+        v = self.velocities()
+        trans = 0.5 * float(np.sum(mass * np.sum(v * v, axis=1)))
+        rot = 0.5 * float(np.sum(self.angular_velocities() * self.angular_momenta()))
+        grav = -float(np.sum(mass * (self.positions() @ self.model.gravity)))
+        elastic = float(self.contacts.elastic_energy.numpy()[0]) if self.model.features.track_energy else None
+        total = trans + rot + grav + (elastic or 0.0)
+        return {"translational": trans, "rotational": rot, "kinetic": trans + rot, "gravitational": grav,
+                "elastic": elastic, "total": total}
+
+    def summary(self) -> dict:
+        """Facts about the run for logs and JSON: device, counts, step, time, features."""
+        return {
+            "device": self.device.alias,
+            "device_name": self.device.name,
+            "particles": self.model.particle_count,
+            "shapes": [s.name for s in self.model.shapes],
+            "planes": self.model.plane_count,
+            "dt": self.dt,
+            "steps": self.step_count,
+            "time": self.time,
+            "graph": self.use_graph,
+            "pair_capacity": self.contacts.pair_capacity,
+            "features": self.model.features.as_dict(),
+            "warp": wp.config.version,
+        }

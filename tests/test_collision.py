@@ -1,0 +1,44 @@
+"""The paper's head-on collisions (table 1, fig. 5), through the collision scene."""
+
+import numpy as np
+import pytest
+
+from sdfdem.scene import option_defaults, run_scene
+from sdfdem.scenes import get_scene
+
+
+def run(device, **options):
+    scene = get_scene("collision")
+    return run_scene(scene, option_defaults(scene, **options), device=device, progress=False)
+
+
+def test_symmetric_sphere_collision(device):
+    m = run(device, shape="sphere", orientation="symmetric")
+    assert m["contact"], "the spheres must meet"
+    assert m["rotational_after"] < 1e-6 * m["kinetic_after"]
+    assert abs(m["kinetic_ratio"] - 1.0) < 0.005
+    assert m["max_depth_over_radius"] < 0.01
+    v0, v1 = np.asarray(m["velocities_before"]), np.asarray(m["velocities_after"])
+    speed = np.linalg.norm(v0[0])
+    assert np.allclose(v1, -v0, atol=0.005 * speed), "velocities must be exchanged (equal masses, e = 1)"
+    assert np.allclose(v1[0], -v1[1], atol=1e-6 * speed), "and mirror-symmetric"
+    # the run is long enough to see the whole contact, and its duration is Hertz's within 5 %
+    assert m["contact"]["duration"] == pytest.approx(m["hertz"]["contact_time"], rel=0.05)
+
+
+def test_symmetric_icosahedron_collision_does_not_rotate(device):
+    m = run(device, shape="icosahedron", orientation="symmetric")
+    assert m["contact"]
+    assert m["rotational_after"] < 1e-6 * m["kinetic_after"]
+    assert abs(m["kinetic_ratio"] - 1.0) < 0.01
+
+
+def test_off_symmetric_icosahedron_collision_spins_up_and_conserves_energy(device):
+    m = run(device, shape="icosahedron", orientation="tilted")
+    assert m["contact"]
+    assert abs(m["kinetic_ratio"] - 1.0) < 0.01
+    assert m["rotational_fraction_after"] > 0.05, "part of the translational energy must turn into rotation"
+    v1 = np.asarray(m["velocities_after"])
+    assert np.linalg.norm(v1[:, 1:]) > 1e-3 * np.linalg.norm(v1), "and the particles leave off the axis"
+    assert m["momentum_change_relative"] < 1e-4
+    assert m["angular_momentum_change"] < 1e-6

@@ -1,0 +1,77 @@
+"""A scene compiles and launches only what it uses; graph replay equals plain launches."""
+
+import glob
+import os
+
+import numpy as np
+import pytest
+import warp as wp
+
+from sdfdem import Features, Material, SceneBuilder, Shape
+
+
+def generated_source(kernel, device="cpu") -> str:
+    """The C++ Warp generated for a kernel's module (its comments quote the Python source lines)."""
+    wp.load_module(kernel.module, device=device)
+    files = glob.glob(os.path.join(wp.config.kernel_cache_dir, f"wp_{kernel.module.name}_*", "*.cpp"))
+    assert files, f"no generated source found for {kernel.module.name}"
+    with open(files[0]) as f:
+        return f.read()
+
+
+def two_spheres(gravity=(0.0, 0.0, 0.0), friction=0.0, restitution=1.0, plane=False):
+    b = SceneBuilder(gravity=gravity)
+    shape = Shape.icosphere(0.01, subdivisions=1, cells_across=16)
+    mat = Material(2000.0, 1e7, 0.2, restitution=restitution, friction=friction)
+    b.add_particle(shape, mat, position=(0.0, 0.0, 0.02), velocity=(0.1, 0.0, 0.0))
+    b.add_particle(shape, mat, position=(0.0205, 0.001, 0.02), velocity=(-0.1, 0.0, 0.0))
+    if plane:
+        b.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), mat)
+    return b
+
+
+def test_frictionless_gravity_free_scene_compiles_and_launches_no_unused_code():
+    sim = two_spheres().build("cpu", dt=1e-5)
+    f = sim.model.features
+    assert not (f.gravity or f.friction or f.damping or f.walls)
+    sim.step(2)
+    assert sim.kernels_per_step == ["integrate_begin", "hash_grid_build", "find_pairs_kernel", "narrow_phase",
+                                    "pair_reduce", "integrate_end"]
+    narrow = generated_source(sim._narrow)
+    assert "mu * wp.max(f_n" not in narrow, "friction code compiled into a frictionless scene"
+    assert "beta * wp.sqrt" not in narrow, "damping code compiled into an undamped scene"
+    assert "accel = accel + gravity_accel" not in generated_source(sim._integrate_begin), "gravity compiled in"
+
+
+def test_features_that_are_used_are_compiled_in():
+    sim = two_spheres(gravity=(0, 0, -9.81), friction=0.3, restitution=0.5, plane=True).build("cpu", dt=1e-5)
+    f = sim.model.features
+    assert f.gravity and f.friction and f.damping and f.walls
+    sim.step(2)
+    assert "plane_contacts" in sim.kernels_per_step and "plane_reduce" in sim.kernels_per_step
+    narrow = generated_source(sim._narrow)
+    assert "mu * wp.max(f_n" in narrow and "beta * wp.sqrt" in narrow
+    assert "accel = accel + gravity_accel" in generated_source(sim._integrate_begin)
+
+
+def test_rotation_off_keeps_orientations():
+    sim = two_spheres().build("cpu", dt=1e-5, features=Features(rotation=False))
+    sim.step(200)
+    assert np.array_equal(sim.orientations(), np.tile([0.0, 0.0, 0.0, 1.0], (2, 1)))
+    assert "wp.cross(particle_angular_velocity_in" not in generated_source(sim._narrow)
+
+
+def test_graph_replay_equals_plain_launches(device):
+    """Capture the first step in a graph, replay it many times: same trajectory as plain launches."""
+    builder = two_spheres(gravity=(0, 0, -9.81), friction=0.3, restitution=0.5, plane=True)
+    plain = builder.build(device, dt=1e-5, use_graph=False)
+    graph = builder.build(device, dt=1e-5, use_graph=True)
+    for sim in (plain, graph):
+        sim.step(1500)  # through the particle-particle contact
+    assert graph._graph is not None and plain._graph is None
+    a, b = plain.positions(), graph.positions()
+    if wp.get_device(device).is_cpu:
+        assert np.array_equal(a, b) and np.array_equal(plain.velocities(), graph.velocities())
+    else:  # float atomics may add in another order on the GPU
+        assert np.allclose(a, b, atol=1e-7) and np.allclose(plain.velocities(), graph.velocities(), atol=1e-6)
+    assert not np.allclose(plain.velocities(), [[0.1, 0, 0], [-0.1, 0, 0]]), "the particles must have interacted"
