@@ -1,6 +1,6 @@
 """Benchmark workloads: scenes built for timing, sized by particle count.
 
-``granular_pack``: N particles of one shape on a jittered lattice inside a box of six planes,
+``granular_pack``: N particles of one shape on a jittered lattice inside a box of five planes (open top),
 under gravity, with the paper's hopper materials; after ``settle_steps`` they form a dense,
 contact-rich pack. ``gas``: the same particles far apart, without gravity (few contacts).
 """

@@ -1,7 +1,7 @@
 """Broad phase: candidate pairs whose bounding spheres overlap (paper §1.2, eq. 4).
 
-The hash grid (Warp ``HashGrid``, cell width 2 max R) is rebuilt from the particle centres every
-step; one thread per particle visits its neighbours and appends each pair (i, j), i < j, with
+The hash grid (Warp ``HashGrid`` in float64, cell width 2 max R) is rebuilt from the particle
+centres every step; one thread per particle visits its neighbours and appends each pair (i, j), i < j, with
 |x_i - x_j| < R_i + R_j, to a fixed-capacity buffer. The counter keeps counting past the capacity
 so that the overflow is visible (and reported by the simulator) instead of silently dropped.
 """
@@ -16,10 +16,10 @@ def find_pairs_kernel(
     # Model:
     grid: wp.uint64,
     particle_radius: wp.array(dtype=float),
-    query_radius: float,
+    query_radius: wp.float64,
     pair_capacity: int,
     # Data in:
-    particle_position_in: wp.array(dtype=wp.vec3),
+    particle_position_in: wp.array(dtype=wp.vec3d),
     # Out:
     pair_count_out: wp.array(dtype=int),
     pairs_out: wp.array(dtype=wp.vec2i),
@@ -40,7 +40,7 @@ def find_pairs_kernel(
     j = int(0)
     while wp.hash_grid_query_next(query, j):
         if j > i:
-            if wp.length(particle_position_in[j] - x) < r + particle_radius[j]:
+            if wp.length(wp.vec3(particle_position_in[j] - x)) < r + particle_radius[j]:
                 slot = wp.atomic_add(pair_count_out, 0, 1)
                 if slot < pair_capacity:
                     pairs_out[slot] = wp.vec2i(i, j)

@@ -8,7 +8,8 @@ half, half steps; the "NO_SQUISH"-type splitting of Dullweber, Leimkuhler & McLa
 sub-rotation is exact, so |L| and world L are preserved, energy error stays bounded at O(dt^2),
 and the quaternion stays unit (re-normalised every step). The gyroscopic term of Euler's
 equations is carried by these exact sub-rotations. Angular velocity (world) is derived:
-``omega = R I^-1 R^T L``.
+``omega = R I^-1 R^T L``. Positions and orientations are float64 (a creeping particle moves by
+less than a float32 rounding step of its coordinate per step); velocities and forces are float32.
 """
 
 import functools
@@ -19,14 +20,14 @@ wp.set_module_options({"enable_backward": False})
 
 
 @wp.func
-def rotate_about_body_axis(q: wp.quat, l_body: wp.vec3, axis: int, angle: float):
+def rotate_about_body_axis(q: wp.quatd, l_body: wp.vec3d, axis: int, angle: wp.float64):
     """Rotate orientation q by ``angle`` about body axis ``axis``; the body-frame L turns by -angle."""
-    half = 0.5 * angle
+    half = wp.float64(0.5) * angle
     s = wp.sin(half)
     c = wp.cos(half)
-    e = wp.vec3(0.0)
+    e = wp.vec3d()
     e[axis] = s
-    q_new = q * wp.quat(e[0], e[1], e[2], c)
+    q_new = q * wp.quatd(e[0], e[1], e[2], c)
     cs = wp.cos(angle)
     sn = wp.sin(angle)
     a1 = (axis + 1) % 3
@@ -40,15 +41,20 @@ def rotate_about_body_axis(q: wp.quat, l_body: wp.vec3, axis: int, angle: float)
 
 
 @wp.func
-def free_rotation(q: wp.quat, l_world: wp.vec3, inv_inertia: wp.vec3, dt: float) -> wp.quat:
-    """Orientation after ``dt`` of torque-free motion with world angular momentum ``l_world``."""
-    lb = wp.quat_rotate_inv(q, l_world)
-    h = 0.5 * dt
-    q, lb = rotate_about_body_axis(q, lb, 0, h * lb[0] * inv_inertia[0])
-    q, lb = rotate_about_body_axis(q, lb, 1, h * lb[1] * inv_inertia[1])
-    q, lb = rotate_about_body_axis(q, lb, 2, dt * lb[2] * inv_inertia[2])
-    q, lb = rotate_about_body_axis(q, lb, 1, h * lb[1] * inv_inertia[1])
-    q, lb = rotate_about_body_axis(q, lb, 0, h * lb[0] * inv_inertia[0])
+def free_rotation(q: wp.quatd, l_world: wp.vec3, inv_inertia: wp.vec3, dt: float) -> wp.quatd:
+    """Orientation after ``dt`` of torque-free motion with world angular momentum ``l_world``.
+
+    Done in float64: a slow rotation turns the quaternion by less than a float32 rounding step.
+    """
+    lb = wp.quat_rotate_inv(q, wp.vec3d(l_world))
+    inv_i = wp.vec3d(inv_inertia)
+    full = wp.float64(dt)
+    h = wp.float64(0.5) * full
+    q, lb = rotate_about_body_axis(q, lb, 0, h * lb[0] * inv_i[0])
+    q, lb = rotate_about_body_axis(q, lb, 1, h * lb[1] * inv_i[1])
+    q, lb = rotate_about_body_axis(q, lb, 2, full * lb[2] * inv_i[2])
+    q, lb = rotate_about_body_axis(q, lb, 1, h * lb[1] * inv_i[1])
+    q, lb = rotate_about_body_axis(q, lb, 0, h * lb[0] * inv_i[0])
     return wp.normalize(q)
 
 
@@ -70,8 +76,8 @@ def make_integrate_kernels(gravity: bool, rotation: bool):
         particle_inv_mass: wp.array(dtype=float),
         particle_inv_inertia: wp.array(dtype=wp.vec3),
         # Data in/out:
-        particle_position: wp.array(dtype=wp.vec3),
-        particle_orientation: wp.array(dtype=wp.quat),
+        particle_position: wp.array(dtype=wp.vec3d),
+        particle_orientation: wp.array(dtype=wp.quatd),
         particle_velocity: wp.array(dtype=wp.vec3),
         particle_angular_momentum: wp.array(dtype=wp.vec3),
         particle_angular_velocity: wp.array(dtype=wp.vec3),
@@ -84,7 +90,7 @@ def make_integrate_kernels(gravity: bool, rotation: bool):
             accel = accel + gravity_accel
         v = particle_velocity[i] + (0.5 * dt) * accel
         particle_velocity[i] = v
-        particle_position[i] = particle_position[i] + dt * v
+        particle_position[i] = particle_position[i] + wp.float64(dt) * wp.vec3d(v)
         particle_force[i] = wp.vec3(0.0)
         if wp.static(rotation):
             inv_i = particle_inv_inertia[i]
@@ -92,7 +98,7 @@ def make_integrate_kernels(gravity: bool, rotation: bool):
             q = free_rotation(particle_orientation[i], l_half, inv_i, dt)
             particle_orientation[i] = q
             particle_angular_momentum[i] = l_half
-            particle_angular_velocity[i] = world_angular_velocity(q, l_half, inv_i)
+            particle_angular_velocity[i] = world_angular_velocity(wp.quat(q), l_half, inv_i)
             particle_torque[i] = wp.vec3(0.0)
 
     @wp.kernel(enable_backward=False, module="unique", module_options={"enable_backward": False})
@@ -103,7 +109,7 @@ def make_integrate_kernels(gravity: bool, rotation: bool):
         particle_inv_mass: wp.array(dtype=float),
         particle_inv_inertia: wp.array(dtype=wp.vec3),
         # Data in/out:
-        particle_orientation: wp.array(dtype=wp.quat),
+        particle_orientation: wp.array(dtype=wp.quatd),
         particle_velocity: wp.array(dtype=wp.vec3),
         particle_angular_momentum: wp.array(dtype=wp.vec3),
         particle_angular_velocity: wp.array(dtype=wp.vec3),
@@ -119,7 +125,7 @@ def make_integrate_kernels(gravity: bool, rotation: bool):
             l_new = particle_angular_momentum[i] + (0.5 * dt) * particle_torque[i]
             particle_angular_momentum[i] = l_new
             particle_angular_velocity[i] = world_angular_velocity(
-                particle_orientation[i], l_new, particle_inv_inertia[i]
+                wp.quat(particle_orientation[i]), l_new, particle_inv_inertia[i]
             )
 
     return integrate_begin, integrate_end

@@ -6,7 +6,9 @@ Direction 0 tests the nodes of j in the SDF of i, direction 1 the nodes of i in 
 
 For a node P of body B that lies inside body A (SDF < 0): depth d = -SDF, normal n = normalised
 SDF gradient (outward of A, eq. 8) turned to the world frame, contact point x_c = P + (d/2) n (the
-midpoint of P and its projection on A's surface, eq. 9). The contact force on B (eqs. 10-17) and
+midpoint of P and its projection on A's surface, eq. 9). Centres are float64; the geometry of a
+pair is computed in float32 relative to A's centre, so precision does not depend on the distance
+from the origin. The contact force on B (eqs. 10-17) and
 the torques about both centres (eq. 19) are added to the pair's accumulators by atomics; the pair
 reduction (``pair_reduce``) then averages (eq. 20) or sums them into the particles.
 """
@@ -58,8 +60,8 @@ def make_narrow_phase_kernel(
         pair_capacity: int,
         thread_count: int,
         # Data in:
-        particle_position_in: wp.array(dtype=wp.vec3),
-        particle_orientation_in: wp.array(dtype=wp.quat),
+        particle_position_in: wp.array(dtype=wp.vec3d),
+        particle_orientation_in: wp.array(dtype=wp.quatd),
         particle_velocity_in: wp.array(dtype=wp.vec3),
         particle_angular_velocity_in: wp.array(dtype=wp.vec3),
         pair_count_in: wp.array(dtype=int),
@@ -88,12 +90,11 @@ def make_narrow_phase_kernel(
             shape_b = particle_shape[b]
             if node >= shape_node_count[shape_b]:
                 continue
-            x_a = particle_position_in[a]
-            x_b = particle_position_in[b]
-            q_a = particle_orientation_in[a]
-            q_b = particle_orientation_in[b]
-            node_world = x_b + wp.quat_rotate(q_b, node_position[shape_node_start[shape_b] + node])
-            rel = node_world - x_a
+            # geometry relative to A's centre, in float32 (the difference of centres is taken in float64)
+            d_ab = wp.vec3(particle_position_in[b] - particle_position_in[a])
+            q_a = wp.quat(particle_orientation_in[a])
+            q_b = wp.quat(particle_orientation_in[b])
+            rel = d_ab + wp.quat_rotate(q_b, node_position[shape_node_start[shape_b] + node])
             if wp.length_sq(rel) >= particle_radius[a] * particle_radius[a]:
                 continue  # outside A's bounding sphere: rejected before any sampling
             shape_a = particle_shape[a]
@@ -112,13 +113,14 @@ def make_narrow_phase_kernel(
                 continue
             depth = -s.value
             normal = wp.quat_rotate(q_a, s.gradient / grad_len)
-            contact = node_world + (0.5 * depth) * normal
+            arm_a = rel + (0.5 * depth) * normal  # contact point x_c - x_a (eq. 9)
+            arm_b = arm_a - d_ab  # x_c - x_b
             v_rel = particle_velocity_in[b] - particle_velocity_in[a]
             if wp.static(rotation):
                 v_rel = (
                     v_rel
-                    + wp.cross(particle_angular_velocity_in[b], contact - x_b)
-                    - wp.cross(particle_angular_velocity_in[a], contact - x_a)
+                    + wp.cross(particle_angular_velocity_in[b], arm_b)
+                    - wp.cross(particle_angular_velocity_in[a], arm_a)
                 )
             r_a = particle_radius[a]
             r_b = particle_radius[b]
@@ -142,13 +144,18 @@ def make_narrow_phase_kernel(
                 material_pair_friction[mat],
                 friction_speed,
             )
-            force_j = force_b
-            if a == ij[1]:
-                force_j = -force_b
-            wp.atomic_add(pair_force_out, p, force_j)
-            if wp.static(rotation):
-                wp.atomic_add(pair_torque_i_out, p, wp.cross(contact - particle_position_in[ij[0]], -force_j))
-                wp.atomic_add(pair_torque_j_out, p, wp.cross(contact - particle_position_in[ij[1]], force_j))
+            torque_a = wp.cross(arm_a, -force_b)
+            torque_b = wp.cross(arm_b, force_b)
+            if a == ij[0]:  # B = j
+                wp.atomic_add(pair_force_out, p, force_b)
+                if wp.static(rotation):
+                    wp.atomic_add(pair_torque_i_out, p, torque_a)
+                    wp.atomic_add(pair_torque_j_out, p, torque_b)
+            else:  # B = i
+                wp.atomic_add(pair_force_out, p, -force_b)
+                if wp.static(rotation):
+                    wp.atomic_add(pair_torque_i_out, p, torque_b)
+                    wp.atomic_add(pair_torque_j_out, p, torque_a)
             wp.atomic_add(pair_contacts_out, p, 1)
             if wp.static(track_energy):
                 wp.atomic_add(pair_energy_out, p, hertz_energy(depth, e_star, r_star))

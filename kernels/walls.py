@@ -1,10 +1,18 @@
-"""Plane walls: every surface node of every particle tested against each active plane.
+"""Walls: every surface node of every particle tested against each active wall.
 
-A plane is a point and a unit normal pointing into the domain; a node below the plane by s > 0
-is a contact of depth s with normal n, contact point ``node + (s/2) n`` (as eq. 9 with an exact
-distance). The wall is rigid and immovable: R* = R_i and m* = m_i. Contact points of one
-(particle, plane) pair are accumulated and then averaged or summed like particle pairs (eq. 20);
-the reaction on each plane is accumulated for reporting (e.g. the floor's normal force).
+Two kinds of wall, both rigid and immovable (R* = R_i and m* = m_i in the contact law):
+
+- plane: a point and a unit normal pointing into the domain; a node below the plane by s > 0 is
+  a contact of depth s along the normal;
+- box: a centre, half extents and an orientation; the exact box SDF gives the depth of a node
+  inside the box and, as normal, the outward normal of the nearest face (the direction of the
+  SDF gradient), e.g. the hopper's plate and trap-doors.
+
+Contact point: ``node + (d/2) n`` (eq. 9 with an exact distance). The contact points of one
+(particle, wall) pair are accumulated, then averaged or summed like particle pairs (eq. 20); the
+reaction on each wall is accumulated for reporting (e.g. the floor's normal force). Only the
+particles' nodes are tested: a box edge can press into a particle between its nodes by up to
+about the node spacing before a node meets the box.
 """
 
 import functools
@@ -15,14 +23,61 @@ from .contact_model import hertz_energy, make_contact_force
 
 wp.set_module_options({"enable_backward": False})
 
+WALL_PLANE = wp.constant(0)
+WALL_BOX = wp.constant(1)
+
+
+@wp.struct
+class WallContact:
+    depth: float
+    """Depth of the node inside the wall [m]; <= 0 means no contact."""
+    normal: wp.vec3
+    """Unit normal pushing the node out of the wall (world frame)."""
+
+
+@wp.func
+def box_contact(p_rel: wp.vec3, rotation: wp.quat, half: wp.vec3) -> WallContact:
+    """Depth and outward normal of a point inside an oriented box (exact SDF of the box).
+
+    ``p_rel`` is the point relative to the box centre, world axes.
+    """
+    out = WallContact()
+    out.depth = 0.0
+    out.normal = wp.vec3(0.0)
+    p = wp.quat_rotate_inv(rotation, p_rel)
+    q = wp.vec3(wp.abs(p[0]) - half[0], wp.abs(p[1]) - half[1], wp.abs(p[2]) - half[2])
+    if q[0] >= 0.0 or q[1] >= 0.0 or q[2] >= 0.0:
+        return out  # outside (or on) the box
+    axis = int(0)
+    if q[1] > q[axis]:
+        axis = 1
+    if q[2] > q[axis]:
+        axis = 2
+    n = wp.vec3(0.0)
+    n[axis] = wp.sign(p[axis])
+    out.depth = -q[axis]
+    out.normal = wp.quat_rotate(rotation, n)
+    return out
+
+
+@wp.func
+def box_distance(p_rel: wp.vec3, rotation: wp.quat, half: wp.vec3) -> float:
+    """Signed distance from a point (relative to the box centre) to an oriented box (negative inside)."""
+    p = wp.quat_rotate_inv(rotation, p_rel)
+    q = wp.vec3(wp.abs(p[0]) - half[0], wp.abs(p[1]) - half[1], wp.abs(p[2]) - half[2])
+    outside = wp.length(wp.vec3(wp.max(q[0], 0.0), wp.max(q[1], 0.0), wp.max(q[2], 0.0)))
+    inside = wp.min(wp.max(q[0], wp.max(q[1], q[2])), 0.0)
+    return outside + inside
+
 
 @functools.lru_cache(maxsize=None)
-def make_plane_contact_kernel(damping: bool, friction: bool, rotation: bool, track_energy: bool, track_depth: bool):
-    """Kernel over (particle, node): accumulate plane contacts into per-(particle, plane) sums."""
+def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxes: bool, track_energy: bool,
+                             track_depth: bool):
+    """Kernel over (particle, node): accumulate wall contacts into per-(particle, wall) sums."""
     contact_force = make_contact_force(damping, friction)
 
     @wp.kernel(enable_backward=False, module="unique", module_options={"enable_backward": False})
-    def plane_contacts(
+    def wall_contacts(
         # Model:
         shape_node_start: wp.array(dtype=int),
         shape_node_count: wp.array(dtype=int),
@@ -37,14 +92,17 @@ def make_plane_contact_kernel(damping: bool, friction: bool, rotation: bool, tra
         material_pair_friction: wp.array(dtype=float),
         friction_speed: float,
         max_nodes: int,
-        plane_count: int,
-        plane_point: wp.array(dtype=wp.vec3),
-        plane_normal: wp.array(dtype=wp.vec3),
-        plane_material: wp.array(dtype=int),
-        plane_active: wp.array(dtype=int),
+        wall_count: int,
+        wall_kind: wp.array(dtype=int),
+        wall_position: wp.array(dtype=wp.vec3d),
+        wall_normal: wp.array(dtype=wp.vec3),
+        wall_orientation: wp.array(dtype=wp.quat),
+        wall_half_extent: wp.array(dtype=wp.vec3),
+        wall_material: wp.array(dtype=int),
+        wall_active: wp.array(dtype=int),
         # Data in:
-        particle_position_in: wp.array(dtype=wp.vec3),
-        particle_orientation_in: wp.array(dtype=wp.quat),
+        particle_position_in: wp.array(dtype=wp.vec3d),
+        particle_orientation_in: wp.array(dtype=wp.quatd),
         particle_velocity_in: wp.array(dtype=wp.vec3),
         particle_angular_velocity_in: wp.array(dtype=wp.vec3),
         # Out:
@@ -62,26 +120,41 @@ def make_plane_contact_kernel(damping: bool, friction: bool, rotation: bool, tra
             return
         x = particle_position_in[i]
         r = particle_radius[i]
-        node_world = wp.vec3(0.0)
+        node_arm = wp.vec3(0.0)  # node - particle centre
         have_node = int(0)
-        for w in range(plane_count):
-            if plane_active[w] == 0:
+        for w in range(wall_count):
+            if wall_active[w] == 0:
                 continue
-            n = plane_normal[w]
-            if wp.dot(x - plane_point[w], n) >= r:
-                continue  # bounding sphere clear of the plane
+            kind = wall_kind[w]
+            centre_rel = wp.vec3(x - wall_position[w])  # particle centre relative to the wall's point
+            # bounding sphere clear of the wall: no node can touch it
+            if kind == WALL_PLANE:
+                if wp.dot(centre_rel, wall_normal[w]) >= r:
+                    continue
+            if wp.static(boxes):
+                if kind == WALL_BOX:
+                    if box_distance(centre_rel, wall_orientation[w], wall_half_extent[w]) >= r:
+                        continue
             if have_node == 0:
-                node_world = x + wp.quat_rotate(particle_orientation_in[i], node_position[shape_node_start[shape] + node])
+                q = wp.quat(particle_orientation_in[i])
+                node_arm = wp.quat_rotate(q, node_position[shape_node_start[shape] + node])
                 have_node = 1
-            height = wp.dot(node_world - plane_point[w], n)
-            if height >= 0.0:
+            depth = float(0.0)
+            n = wall_normal[w]
+            if kind == WALL_PLANE:
+                depth = -wp.dot(centre_rel + node_arm, n)
+            if wp.static(boxes):
+                if kind == WALL_BOX:
+                    c = box_contact(centre_rel + node_arm, wall_orientation[w], wall_half_extent[w])
+                    depth = c.depth
+                    n = c.normal
+            if depth <= 0.0:
                 continue
-            depth = -height
-            contact = node_world + (0.5 * depth) * n
+            arm = node_arm + (0.5 * depth) * n  # contact point - particle centre
             v_rel = particle_velocity_in[i]
             if wp.static(rotation):
-                v_rel = v_rel + wp.cross(particle_angular_velocity_in[i], contact - x)
-            mat = plane_material[w] * material_count + particle_material[i]
+                v_rel = v_rel + wp.cross(particle_angular_velocity_in[i], arm)
+            mat = wall_material[w] * material_count + particle_material[i]
             e_star = material_pair_e_star[mat]
             f = contact_force(
                 depth,
@@ -95,27 +168,27 @@ def make_plane_contact_kernel(damping: bool, friction: bool, rotation: bool, tra
                 material_pair_friction[mat],
                 friction_speed,
             )
-            slot = i * plane_count + w
+            slot = i * wall_count + w
             wp.atomic_add(wall_force_out, slot, f)
             if wp.static(rotation):
-                wp.atomic_add(wall_torque_out, slot, wp.cross(contact - x, f))
+                wp.atomic_add(wall_torque_out, slot, wp.cross(arm, f))
             wp.atomic_add(wall_contacts_out, slot, 1)
             if wp.static(track_energy):
                 wp.atomic_add(wall_energy_out, slot, hertz_energy(depth, e_star, r))
             if wp.static(track_depth):
                 wp.atomic_max(max_depth_out, 0, depth)
 
-    return plane_contacts
+    return wall_contacts
 
 
 @functools.lru_cache(maxsize=None)
-def make_plane_reduce_kernel(average: bool, rotation: bool, track_energy: bool):
-    """Kernel over particles: fold the (particle, plane) sums into the particle, reset them."""
+def make_wall_reduce_kernel(average: bool, rotation: bool, track_energy: bool):
+    """Kernel over particles: fold the (particle, wall) sums into the particle, then reset them."""
 
     @wp.kernel(enable_backward=False, module="unique", module_options={"enable_backward": False})
-    def plane_reduce(
+    def wall_reduce(
         # Model:
-        plane_count: int,
+        wall_count: int,
         # Data in/out (reset after reading):
         wall_force: wp.array(dtype=wp.vec3),
         wall_torque: wp.array(dtype=wp.vec3),
@@ -124,12 +197,12 @@ def make_plane_reduce_kernel(average: bool, rotation: bool, track_energy: bool):
         # Out:
         particle_force_out: wp.array(dtype=wp.vec3),
         particle_torque_out: wp.array(dtype=wp.vec3),
-        plane_reaction_out: wp.array(dtype=wp.vec3),
+        wall_reaction_out: wp.array(dtype=wp.vec3),
         energy_out: wp.array(dtype=float),
     ):
         i = wp.tid()
-        for w in range(plane_count):
-            slot = i * plane_count + w
+        for w in range(wall_count):
+            slot = i * wall_count + w
             count = wall_contacts[slot]
             if count == 0:
                 continue
@@ -138,7 +211,7 @@ def make_plane_reduce_kernel(average: bool, rotation: bool, track_energy: bool):
                 scale = 1.0 / float(count)
             f = scale * wall_force[slot]
             particle_force_out[i] = particle_force_out[i] + f
-            wp.atomic_sub(plane_reaction_out, w, f)
+            wp.atomic_sub(wall_reaction_out, w, f)
             wall_force[slot] = wp.vec3(0.0)
             wall_contacts[slot] = 0
             if wp.static(rotation):
@@ -148,4 +221,4 @@ def make_plane_reduce_kernel(average: bool, rotation: bool, track_energy: bool):
                 wp.atomic_add(energy_out, 0, scale * wall_energy[slot])
                 wall_energy[slot] = 0.0
 
-    return plane_reduce
+    return wall_reduce

@@ -55,7 +55,7 @@ class SceneBuilder:
         self._p_orientation: list[np.ndarray] = []
         self._p_velocity: list[np.ndarray] = []
         self._p_angular_velocity: list[np.ndarray] = []
-        self.planes: list[dict] = []
+        self.walls: list[dict] = []
 
     # ------------------------------------------------------------------ catalogue
     def add_shape(self, shape: Shape) -> int:
@@ -175,17 +175,41 @@ class SceneBuilder:
         return np.arange(first, first + n)
 
     def add_plane(self, point, normal, material, *, name: str | None = None) -> int:
-        """Add an infinite plane wall; particles are kept on the side ``normal`` points to."""
+        """Add an infinite plane wall; particles are kept on the side ``normal`` points to. Returns its wall id."""
         p = _vec("plane point", point)
         n = _vec("plane normal", normal)
         length = float(np.linalg.norm(n))
         if length < 1e-12:
             raise InputError(f"plane normal {normal!r} has zero length; give the direction into the domain")
-        self.planes.append(
-            {"point": p, "normal": n / length, "material": self._material_id(material),
-             "name": name or f"plane{len(self.planes)}"}
-        )
-        return len(self.planes) - 1
+        return self._add_wall("plane", name, material, position=p, normal=n / length)
+
+    def add_box(self, center, size, material, *, orientation=(0.0, 0.0, 0.0, 1.0), name: str | None = None) -> int:
+        """Add a solid box wall (a plate, a door, an obstacle); returns its wall id.
+
+        Args:
+            center: centre of the box [m].
+            size: full side lengths along the box's own axes [m], all > 0.
+            material: a Material or material id.
+            orientation: box-to-world unit quaternion (x, y, z, w).
+        """
+        c = _vec("box center", center)
+        s = _vec("box size", size)
+        if np.any(s <= 0.0):
+            raise InputError(f"box size {size!r} must be positive side lengths in metres")
+        q = _vec("box orientation", orientation, 4)
+        if np.linalg.norm(q) < 1e-6:
+            raise InputError(f"box orientation {orientation!r} is not a rotation (zero quaternion)")
+        return self._add_wall("box", name, material, position=c, half_extent=0.5 * s, orientation=q / np.linalg.norm(q))
+
+    def _add_wall(self, kind, name, material, **fields) -> int:
+        wall = {"kind": kind, "material": self._material_id(material), "name": name or f"{kind}{len(self.walls)}",
+                "position": np.zeros(3), "normal": np.zeros(3), "orientation": np.array([0.0, 0.0, 0.0, 1.0]),
+                "half_extent": np.zeros(3)}
+        wall.update(fields)
+        if any(w["name"] == wall["name"] for w in self.walls):
+            raise InputError(f"a wall named {wall['name']!r} exists already; give each wall its own name")
+        self.walls.append(wall)
+        return len(self.walls) - 1
 
     @property
     def particle_count(self) -> int:
@@ -194,7 +218,7 @@ class SceneBuilder:
     # ------------------------------------------------------------------ build
     def infer_features(self) -> Features:
         """The features this scene needs, from its data."""
-        used = sorted(set(self._p_material) | {p["material"] for p in self.planes})
+        used = sorted(set(self._p_material) | {w["material"] for w in self.walls})
         pairs = [(a, b) for a in used for b in used]
         rest = [self._pair_value(a, b, "restitution") for a, b in pairs]
         fric = [self._pair_value(a, b, "friction") for a, b in pairs]
@@ -202,7 +226,7 @@ class SceneBuilder:
             gravity=bool(np.any(self.gravity != 0.0)),
             damping=any(e < 1.0 for e in rest),
             friction=any(mu > 0.0 for mu in fric),
-            walls=len(self.planes) > 0,
+            walls=len(self.walls) > 0,
         )
 
     def _pair_value(self, a: int, b: int, key: str) -> float:
@@ -306,8 +330,9 @@ class SceneBuilder:
         radius = np.array([self.shapes[k].bounding_radius for k in shape_ids])
         mass = density * volume
 
-        w = len(self.planes)
-        planes = self.planes or [{"point": np.zeros(3), "normal": np.array([0.0, 0.0, 1.0]), "material": 0}]
+        walls = self.walls or [{"kind": "plane", "position": np.zeros(3), "normal": np.array([0.0, 0.0, 1.0]),
+                                "orientation": np.array([0.0, 0.0, 0.0, 1.0]), "half_extent": np.zeros(3),
+                                "material": 0, "name": ""}]  # a placeholder keeps arrays non-empty
 
         def arr(values, dtype):
             return wp.array(np.asarray(values), dtype=dtype, device=dev)
@@ -318,7 +343,7 @@ class SceneBuilder:
             shapes=list(self.shapes),
             materials=list(self.materials),
             particle_count=n,
-            plane_count=w,
+            wall_count=len(self.walls),
             max_nodes=int(max(self.shapes[k].node_count for k in used_shapes)),
             max_radius=float(radius.max()),
             gravity=self.gravity.copy(),
@@ -341,11 +366,15 @@ class SceneBuilder:
             particle_inertia=arr(inertia.astype(np.float32), wp.vec3),
             particle_inv_inertia=arr((1.0 / inertia).astype(np.float32), wp.vec3),
             particle_radius=arr(radius.astype(np.float32), float),
-            plane_point=arr(np.array([p["point"] for p in planes], dtype=np.float32), wp.vec3),
-            plane_normal=arr(np.array([p["normal"] for p in planes], dtype=np.float32), wp.vec3),
-            plane_material=arr(np.array([p["material"] for p in planes], dtype=np.int32), int),
-            plane_active=arr(np.ones(len(planes), dtype=np.int32), int),
-            plane_names=[p.get("name", "") for p in self.planes],
+            wall_kind=arr(np.array([0 if w["kind"] == "plane" else 1 for w in walls], dtype=np.int32), int),
+            wall_position=arr(np.array([w["position"] for w in walls], dtype=np.float64), wp.vec3d),
+            wall_normal=arr(np.array([w["normal"] for w in walls], dtype=np.float32), wp.vec3),
+            wall_orientation=arr(np.array([w["orientation"] for w in walls], dtype=np.float32), wp.quat),
+            wall_half_extent=arr(np.array([w["half_extent"] for w in walls], dtype=np.float32), wp.vec3),
+            wall_material=arr(np.array([w["material"] for w in walls], dtype=np.int32), int),
+            wall_active=arr(np.ones(len(walls), dtype=np.int32), int),
+            wall_names=[w["name"] for w in self.walls],
+            has_boxes=any(w["kind"] == "box" for w in self.walls),
             mass_host=mass,
         )
 
@@ -368,8 +397,8 @@ class SceneBuilder:
 
         zeros = np.zeros((len(pos), 3))
         return State(
-            position=arr(pos, wp.vec3),
-            orientation=arr(quat, wp.quat),
+            position=wp.array(pos, dtype=wp.vec3d, device=dev),
+            orientation=wp.array(quat, dtype=wp.quatd, device=dev),
             velocity=arr(vel, wp.vec3),
             angular_momentum=arr(ang_mom, wp.vec3),
             angular_velocity=arr(omega, wp.vec3),
@@ -379,8 +408,8 @@ class SceneBuilder:
 
 
 def _allocate_contacts(dev, model: Model, capacity: int) -> Contacts:
-    slots = model.particle_count * max(model.plane_count, 1)
-    walls = max(model.plane_count, 1)
+    slots = model.particle_count * max(model.wall_count, 1)
+    walls = max(model.wall_count, 1)
     return Contacts(
         pair_capacity=capacity,
         pair_count=wp.zeros(1, dtype=int, device=dev),
@@ -394,7 +423,7 @@ def _allocate_contacts(dev, model: Model, capacity: int) -> Contacts:
         wall_torque=wp.zeros(slots, dtype=wp.vec3, device=dev),
         wall_contacts=wp.zeros(slots, dtype=int, device=dev),
         wall_energy=wp.zeros(slots, dtype=float, device=dev),
-        plane_reaction=wp.zeros(walls, dtype=wp.vec3, device=dev),
+        wall_reaction=wp.zeros(walls, dtype=wp.vec3, device=dev),
         elastic_energy=wp.zeros(1, dtype=float, device=dev),
         max_depth=wp.zeros(1, dtype=float, device=dev),
     )

@@ -1,7 +1,7 @@
 """Model (static per-run arrays), State (per-step arrays) and Contacts (fixed-capacity buffers).
 
 All arrays are Warp arrays on the simulation device, in SI units. Particles are indexed
-0..N-1, shapes 0..S-1, materials 0..M-1, planes 0..W-1. Orientations are unit quaternions in
+0..N-1, shapes 0..S-1, materials 0..M-1, walls 0..W-1. Orientations are unit quaternions in
 Warp's (x, y, z, w) order, rotating body-frame vectors into the world frame.
 """
 
@@ -26,7 +26,7 @@ class Model:
     materials: list
     """The :class:`~sdfdem.Material` objects, index = material id."""
     particle_count: int
-    plane_count: int
+    wall_count: int
     max_nodes: int
     """Largest surface-node count of any shape (the narrow phase's per-pair stride)."""
     max_radius: float
@@ -78,16 +78,23 @@ class Model:
     particle_radius: wp.array
     """Bounding-sphere radius R (eq. 4) [m], float32, shape (N,)."""
 
-    # walls
-    plane_point: wp.array
-    """A point on each plane [m], vec3, shape (max(W, 1),)."""
-    plane_normal: wp.array
-    """Unit normal of each plane, pointing into the domain, vec3, shape (max(W, 1),)."""
-    plane_material: wp.array
-    """Material id of each plane, int32, shape (max(W, 1),)."""
-    plane_active: wp.array
-    """1 while a plane takes part, 0 once removed (gates), int32, shape (max(W, 1),)."""
-    plane_names: list
+    # walls (planes and boxes; index = wall id)
+    wall_kind: wp.array
+    """0 = plane, 1 = box, int32, shape (max(W, 1),)."""
+    wall_position: wp.array
+    """A point on each plane / the centre of each box [m], vec3d (float64), shape (max(W, 1),)."""
+    wall_normal: wp.array
+    """Unit normal of each plane, pointing into the domain (unused for boxes), vec3, shape (max(W, 1),)."""
+    wall_orientation: wp.array
+    """Box-to-world rotation of each box (identity for planes), quat, shape (max(W, 1),)."""
+    wall_half_extent: wp.array
+    """Half side lengths of each box in its own axes [m] (zero for planes), vec3, shape (max(W, 1),)."""
+    wall_material: wp.array
+    """Material id of each wall, int32, shape (max(W, 1),)."""
+    wall_active: wp.array
+    """1 while a wall takes part, 0 once removed (gates), int32, shape (max(W, 1),)."""
+    wall_names: list
+    has_boxes: bool
 
     # host copies of per-particle constants, for energies and outputs
     mass_host: np.ndarray
@@ -99,9 +106,9 @@ class State:
     """The per-step state of the particles."""
 
     position: wp.array
-    """Centre-of-mass positions [m], vec3, shape (N,)."""
+    """Centre-of-mass positions [m], vec3d (float64), shape (N,)."""
     orientation: wp.array
-    """Body-to-world rotations, unit quaternions (x, y, z, w), quat, shape (N,)."""
+    """Body-to-world rotations, unit quaternions (x, y, z, w), quatd (float64), shape (N,)."""
     velocity: wp.array
     """Centre-of-mass velocities [m/s], vec3, shape (N,)."""
     angular_momentum: wp.array
@@ -144,15 +151,15 @@ class Contacts:
     pair_energy: wp.array
     """Summed Hertz energy of each pair's contact points [J], float32, shape (pair_capacity,)."""
     wall_force: wp.array
-    """Per (particle, plane) summed contact force [N], vec3, shape (N * max(W, 1),)."""
+    """Per (particle, wall) summed contact force [N], vec3, shape (N * max(W, 1),)."""
     wall_torque: wp.array
-    """Per (particle, plane) summed torque [N m], vec3, shape (N * max(W, 1),)."""
+    """Per (particle, wall) summed torque [N m], vec3, shape (N * max(W, 1),)."""
     wall_contacts: wp.array
-    """Per (particle, plane) contact points, int32, shape (N * max(W, 1),)."""
+    """Per (particle, wall) contact points, int32, shape (N * max(W, 1),)."""
     wall_energy: wp.array
-    """Per (particle, plane) summed Hertz energy [J], float32, shape (N * max(W, 1),)."""
-    plane_reaction: wp.array
-    """Force of the particles on each plane this step [N], vec3, shape (max(W, 1),)."""
+    """Per (particle, wall) summed Hertz energy [J], float32, shape (N * max(W, 1),)."""
+    wall_reaction: wp.array
+    """Force of the particles on each wall this step [N], vec3, shape (max(W, 1),)."""
     elastic_energy: wp.array
     """Elastic energy of all contacts this step (``track_energy``) [J], float32, shape (1,)."""
     max_depth: wp.array

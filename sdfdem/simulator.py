@@ -5,7 +5,7 @@ One step::
     integrate_begin   half kick with last forces, drift (positions, orientations)
     broad phase       hash grid on centres -> candidate pairs (bounding spheres overlap)
     narrow phase      nodes of each body in the other's SDF -> contact forces into pair sums
-    walls             nodes against planes -> per (particle, plane) sums     [only with walls]
+    walls             nodes against planes and boxes -> per (particle, wall) sums  [only with walls]
     reduce            pair / wall sums averaged (eq. 20) or summed -> particle force, torque
     integrate_end     half kick with the new forces
 
@@ -25,7 +25,7 @@ from .kernels.broad_phase import find_pairs_kernel
 from .kernels.integrate import make_integrate_kernels
 from .kernels.narrow_phase import make_narrow_phase_kernel
 from .kernels.pair_reduce import make_pair_reduce_kernel
-from .kernels.walls import make_plane_contact_kernel, make_plane_reduce_kernel
+from .kernels.walls import make_wall_contact_kernel, make_wall_reduce_kernel
 from .model import Contacts, Model, State
 
 
@@ -56,13 +56,13 @@ class Simulator:
         average = f.reduction == ContactReduction.AVERAGE
         self._reduce = make_pair_reduce_kernel(average, f.rotation, f.track_energy)
         if f.walls:
-            self._plane_contacts = make_plane_contact_kernel(
-                f.damping, f.friction, f.rotation, f.track_energy, f.track_max_depth
+            self._wall_contacts = make_wall_contact_kernel(
+                f.damping, f.friction, f.rotation, model.has_boxes, f.track_energy, f.track_max_depth
             )
-            self._plane_reduce = make_plane_reduce_kernel(average, f.rotation, f.track_energy)
+            self._wall_reduce = make_wall_reduce_kernel(average, f.rotation, f.track_energy)
         self._grid_cell = 2.0 * model.max_radius
         dim = _grid_dim(model.particle_count)
-        self._grid = wp.HashGrid(dim, dim, dim, device=self.device)
+        self._grid = wp.HashGrid(dim, dim, dim, device=self.device, dtype=wp.float64)
         self._grid.reserve(model.particle_count)
         # threads that stride over the (pair, direction, node) work items: one on the CPU (kernels
         # run serially there), enough to fill the GPU on CUDA
@@ -89,7 +89,7 @@ class Simulator:
         self._launch(
             find_pairs_kernel,
             dim=m.particle_count,
-            inputs=[self._grid.id, m.particle_radius, self._grid_cell, c.pair_capacity, s.position],
+            inputs=[self._grid.id, m.particle_radius, wp.float64(self._grid_cell), c.pair_capacity, s.position],
             outputs=[c.pair_count, c.pairs, c.pair_force, c.pair_torque_i, c.pair_torque_j, c.pair_contacts,
                      c.pair_energy],
         )
@@ -112,22 +112,23 @@ class Simulator:
             outputs=[s.force, s.torque, c.elastic_energy],
         )
         if f.walls:
-            c.plane_reaction.zero_()
+            c.wall_reaction.zero_()
             self._launch(
-                self._plane_contacts,
+                self._wall_contacts,
                 dim=m.particle_count * m.max_nodes,
                 inputs=[m.shape_node_start, m.shape_node_count, m.node_position, m.particle_shape,
                         m.particle_material, m.particle_radius, m.particle_mass, len(m.materials),
                         m.material_pair_e_star, m.material_pair_damping, m.material_pair_friction, m.friction_speed,
-                        m.max_nodes, m.plane_count, m.plane_point, m.plane_normal, m.plane_material,
-                        m.plane_active, s.position, s.orientation, s.velocity, s.angular_velocity],
+                        m.max_nodes, m.wall_count, m.wall_kind, m.wall_position, m.wall_normal,
+                        m.wall_orientation, m.wall_half_extent, m.wall_material, m.wall_active, s.position,
+                        s.orientation, s.velocity, s.angular_velocity],
                 outputs=[c.wall_force, c.wall_torque, c.wall_contacts, c.wall_energy, c.max_depth],
             )
             self._launch(
-                self._plane_reduce,
+                self._wall_reduce,
                 dim=m.particle_count,
-                inputs=[m.plane_count, c.wall_force, c.wall_torque, c.wall_contacts, c.wall_energy],
-                outputs=[s.force, s.torque, c.plane_reaction, c.elastic_energy],
+                inputs=[m.wall_count, c.wall_force, c.wall_torque, c.wall_contacts, c.wall_energy],
+                outputs=[s.force, s.torque, c.wall_reaction, c.elastic_energy],
             )
 
     def _launch_step(self) -> None:
@@ -249,19 +250,31 @@ class Simulator:
         """Particle masses [kg], float64, shape (N,)."""
         return self.model.mass_host.copy()
 
-    def plane_reactions(self) -> np.ndarray:
-        """Force of the particles on each plane at the current positions [N], shape (W, 3)."""
+    def wall_reactions(self) -> np.ndarray:
+        """Force of the particles on each wall at the current positions [N], shape (W, 3)."""
         if not self.model.features.walls:
             return np.zeros((0, 3))
-        return self.contacts.plane_reaction.numpy().astype(np.float64)[: self.model.plane_count]
+        return self.contacts.wall_reaction.numpy().astype(np.float64)[: self.model.wall_count]
 
-    def set_plane_active(self, plane: int, active: bool) -> None:
-        """Switch a plane wall on or off (a gate); takes effect from the next step."""
-        if not 0 <= int(plane) < self.model.plane_count:
-            raise ValueError(f"plane {plane!r} does not exist; planes are 0..{self.model.plane_count - 1}")
-        a = self.model.plane_active.numpy()
-        a[int(plane)] = 1 if active else 0
-        self.model.plane_active.assign(a)
+    def wall_id(self, name: str) -> int:
+        """The id of the wall called ``name``."""
+        try:
+            return self.model.wall_names.index(name)
+        except ValueError:
+            raise ValueError(f"no wall named {name!r}; walls are {self.model.wall_names}") from None
+
+    def set_wall_active(self, wall, active: bool) -> None:
+        """Switch a wall (id or name) on or off (a gate); takes effect from the next step."""
+        w = self.wall_id(wall) if isinstance(wall, str) else int(wall)
+        if not 0 <= w < self.model.wall_count:
+            raise ValueError(f"wall {wall!r} does not exist; walls are 0..{self.model.wall_count - 1}")
+        a = self.model.wall_active.numpy()
+        a[w] = 1 if active else 0
+        self.model.wall_active.assign(a)
+
+    def wall_active(self) -> np.ndarray:
+        """Which walls take part (bool, shape (W,))."""
+        return self.model.wall_active.numpy()[: self.model.wall_count].astype(bool)
 
     def pair_count(self) -> int:
         """Candidate pairs (bounding spheres overlapping) at the current positions."""
@@ -306,7 +319,7 @@ class Simulator:
             "device_name": self.device.name,
             "particles": self.model.particle_count,
             "shapes": [s.name for s in self.model.shapes],
-            "planes": self.model.plane_count,
+            "walls": self.model.wall_names,
             "dt": self.dt,
             "steps": self.step_count,
             "time": self.time,

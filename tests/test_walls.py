@@ -62,7 +62,7 @@ def test_dropped_particle_comes_to_rest_on_the_floor_with_normal_force_mg(kind, 
     sim.step(int(round(seconds / dt)))
     e = sim.energies()
     assert e["kinetic"] < 1e-8 * mg * shape.bounding_radius, "at rest"
-    reaction = sim.plane_reactions()[0]
+    reaction = sim.wall_reactions()[0]
     assert reaction[2] == pytest.approx(-mg, rel=1e-3), "the floor carries the weight"
     assert np.linalg.norm(reaction[:2]) < 1e-3 * mg
     z_rest = sim.positions()[0, 2]
@@ -91,3 +91,35 @@ def test_restitution_on_a_plane_matches_the_damped_hertz_model(restitution, devi
     assert measured == pytest.approx(expected, abs=0.005)
     assert np.linalg.norm(v[:2]) < 1e-6 and np.linalg.norm(sim.angular_velocities()[0]) < 1e-6
     assert sim.max_depth() > 0.0
+
+
+def test_box_wall_carries_a_creeping_particle_and_can_be_removed(device):
+    """A tilted plate (box wall) carries a box particle. Regularised Coulomb friction (eq. 17) has no
+    true static friction: below the friction angle the particle creeps down the slope at the speed
+    where mu N (v/v_eps)(2 - v/v_eps) = m g sin(theta), i.e. v = v_eps (1 - sqrt(1 - tan(theta)/mu)).
+    Removed (a gate), the plate lets the particle fall to the floor."""
+    shape = Shape.box(0.02, 0.02, 0.01, cells_across=16)
+    mu, theta, v_eps = 0.8, np.radians(10.0), 1e-3
+    mat = Material(2000.0, 1e7, 0.2, restitution=0.3, friction=mu)
+    b = SceneBuilder(gravity=(0.0, 0.0, -9.81))
+    tilt = quat_from_euler_deg(y=np.degrees(theta))
+    plate = b.add_box((0.0, 0.0, 0.05), (0.2, 0.1, 0.004), mat, orientation=tilt, name="plate")
+    b.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), mat, name="floor")
+    up = rotate(tilt, [0.0, 0.0, 1.0])
+    b.add_particle(shape, mat, position=np.array([0.0, 0.0, 0.05]) + up * (0.002 + 0.005 + 0.0002), orientation=tilt)
+    sim = b.build(device, dt=2e-5, friction_speed=v_eps)
+    sim.step(10000)  # 0.2 s: lands, settles, creeps at a steady speed
+    x0 = sim.positions()[0]
+    sim.step(5000)
+    x1 = sim.positions()[0]
+    mg = sim.masses()[0] * 9.81
+    assert np.allclose(sim.wall_reactions()[plate], [0.0, 0.0, -mg], atol=2e-3 * mg), "the plate carries the weight"
+    creep = (x1 - x0) / (5000 * 2e-5)
+    downslope = rotate(tilt, [1.0, 0.0, 0.0])
+    expected = v_eps * (1.0 - np.sqrt(1.0 - np.tan(theta) / mu))
+    assert np.dot(creep, downslope) == pytest.approx(expected, rel=0.02)
+    assert np.linalg.norm(creep - np.dot(creep, downslope) * downslope) < 0.01 * expected, "along the slope"
+    sim.set_wall_active("plate", False)
+    sim.step(10000)
+    assert sim.positions()[0, 2] < 0.006, "without the plate it falls to the floor"
+    assert sim.wall_active().tolist() == [False, True]
