@@ -9,6 +9,7 @@ from sdfdem.errors import InputError
 #: scene name -> module that defines ``SCENE``
 _MODULES = {
     "collision": "sdfdem.scenes.collision",
+    "hopper": "sdfdem.scenes.hopper",
 }
 
 

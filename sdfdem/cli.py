@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from .errors import SdfdemError
@@ -56,8 +55,9 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{name:12s} {get_scene(name).help}")
             return 0
         if args.command == "plot":
-            with open(args.json_path) as f:
-                metrics = json.load(f)
+            from .scene import read_json
+
+            metrics = read_json(args.json_path)
             get_scene(metrics["scene"]).plot(metrics, args.png_path)
             print(f"wrote {args.png_path}")
             return 0

@@ -201,9 +201,30 @@ def _jsonable(value):
 
 
 def write_json(path: str, metrics: dict) -> None:
+    """Write ``metrics`` as JSON (atomically). Arrays under the key ``_arrays`` (snapshots, meshes)
+    go to a NumPy ``.npz`` file beside it, named like the JSON; :func:`read_json` joins them again."""
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
+    arrays = metrics.get("_arrays")
+    body = {k: v for k, v in metrics.items() if k != "_arrays"}
+    if arrays:
+        npz = os.path.splitext(path)[0] + ".npz"
+        with open(npz + ".tmp", "wb") as f:
+            np.savez_compressed(f, **arrays)
+        os.replace(npz + ".tmp", npz)
+        body["arrays_file"] = os.path.basename(npz)
     tmp = path + ".tmp"
     with open(tmp, "w") as f:
-        json.dump(_jsonable(metrics), f, indent=1)
+        json.dump(_jsonable(body), f, indent=1)
     os.replace(tmp, path)
+
+
+def read_json(path: str) -> dict:
+    """Metrics written by :func:`write_json`, with their ``_arrays`` when the ``.npz`` is there."""
+    with open(path) as f:
+        metrics = json.load(f)
+    npz = os.path.join(os.path.dirname(os.path.abspath(path)), metrics.get("arrays_file") or "")
+    if metrics.get("arrays_file") and os.path.isfile(npz):
+        with np.load(npz) as data:
+            metrics["_arrays"] = {k: data[k] for k in data.files}
+    return metrics

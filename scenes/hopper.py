@@ -1,0 +1,258 @@
+"""The paper's hopper with a stagnant zone (its §2.2, table 2, figs. 6-8).
+
+Geometry (x along the box, y across, z up; floor at z = 0; the box spans x in [0, L], y in [0, W]):
+a plate as wide as the box with its top at ``plate_height``, and on each side an opening of
+``opening_length`` closed by a trap-door (a box wall of the plate's thickness) while the particles
+settle; the doors are then removed and the particles drain to the floor. The outer edge of each
+opening lies ``opening_offset`` from its end wall (0: the openings touch the walls; > 0: a shelf
+of the plate stays between opening and wall).
+
+Stated assumptions (the paper does not give them; none is chosen to match a result):
+
+- ``opening_offset`` = 0: the paper puts "a plate at the centre, with an opening on each side";
+  read plainly the openings run from the plate to the end walls. ``--opening-offset`` moves them.
+- box height 0.35 m (drawing only: the side walls are unbounded planes, the top is open), plate
+  thickness 5 mm, walls of the particles' material.
+- ellipsoid semi-axes a = 4.3 mm (size 8.6 mm = longest axis, as the paper measures size by the
+  farthest vertex), c = 0.65 a (AR = l3/l1), middle b = sqrt(a c) (between prolate and oblate).
+- generation: a jittered cubic lattice of spacing 1.15 bounding diameters, filling the box above
+  the plate from 1 mm over it, random orientations, at rest (seeded by ``--seed``).
+- doors open once the particles have settled, when their mean speed falls below 5 mm/s, but not
+  before 0.5 s and at the latest at 3 s; the opening time goes into the JSON.
+- friction regularisation speed v_eps = 1 mm/s (eq. 17 has one; the paper does not give it).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sdfdem.analysis import hopper_piles, resting_mask, world_vertices
+from sdfdem.builder import SceneBuilder
+from sdfdem.errors import InputError
+from sdfdem.features import ContactReduction, Features
+from sdfdem.materials import Material
+from sdfdem.scene import Scene
+from sdfdem.shapes import Shape
+from sdfdem.transforms import random_quaternion
+
+MATERIAL = {"density": 2000.0, "youngs_modulus": 1.0e7, "poisson_ratio": 0.2, "restitution": 0.3, "friction": 0.2}
+SAMPLES = {
+    "spheres": {"particles": 1596, "size": 0.007},
+    "ellipsoids": {"particles": 1600, "size": 0.0086, "aspect_ratio": 0.65},
+}
+PAPER = {
+    "spheres": {"retained": 278, "retained_experiment": (256, 281), "mean_angle": 15.02, "mean_angle_experiment": 15.89},
+    "ellipsoids": {"retained": 391, "retained_experiment": (331, 368), "mean_angle": 25.40,
+                   "mean_angle_experiment": 26.45},
+}
+
+
+def hopper_shape(sample: str, cells_across: int, middle_axis: float | None = None) -> Shape:
+    spec = SAMPLES[sample]
+    if sample == "spheres":
+        return Shape.icosphere(0.5 * spec["size"], subdivisions=2, cells_across=cells_across, name="sphere7mm")
+    a = 0.5 * spec["size"]
+    c = spec["aspect_ratio"] * a
+    b = math.sqrt(a * c) if middle_axis is None else middle_axis * a
+    return Shape.ellipsoid(a, b, c, subdivisions=2, cells_across=cells_across, name="ellipsoid8.6mm")
+
+
+class HopperScene(Scene):
+    name = "hopper"
+    help = "the paper's hopper: particles settle on a plate, trap-doors open, a stagnant pile stays (table 2)"
+
+    def add_arguments(self, parser):
+        parser.add_argument("--sample", choices=sorted(SAMPLES), default="spheres")
+        parser.add_argument("--particles", type=int, default=None, help="particle count (default: the paper's)")
+        parser.add_argument("--scale", type=float, default=1.0,
+                            help="reduce box width and particle count by this factor (a thinner slice), (0, 1]")
+        parser.add_argument("--seed", type=int, default=0)
+        parser.add_argument("--dt", type=float, default=5e-5, help="time step [s] (paper: 5e-5)")
+        parser.add_argument("--duration", type=float, default=10.0, help="simulated time [s] (paper: 10)")
+        parser.add_argument("--box-length", type=float, default=0.18)
+        parser.add_argument("--box-width", type=float, default=0.06)
+        parser.add_argument("--box-height", type=float, default=0.35, help="for drawing only (open top)")
+        parser.add_argument("--plate-height", type=float, default=0.15, help="height of the plate's top [m]")
+        parser.add_argument("--plate-thickness", type=float, default=0.005)
+        parser.add_argument("--opening-length", type=float, default=0.035)
+        parser.add_argument("--opening-offset", type=float, default=0.0,
+                            help="distance from each end wall to its opening [m] (0: openings at the walls)")
+        parser.add_argument("--middle-axis", type=float, default=None,
+                            help="ellipsoid middle semi-axis / long semi-axis (default sqrt(AR))")
+        parser.add_argument("--settle-speed", type=float, default=0.005, help="doors open below this mean speed [m/s]")
+        parser.add_argument("--min-settle-time", type=float, default=0.5)
+        parser.add_argument("--max-settle-time", type=float, default=3.0)
+        parser.add_argument("--door-time", type=float, default=None, help="open the doors at this time instead [s]")
+        parser.add_argument("--cells-across", type=int, default=48, help="SDF cells across a particle (48)")
+        parser.add_argument("--reduction", choices=[r.value for r in ContactReduction], default="average")
+        parser.add_argument("--friction-speed", type=float, default=1e-3, help="v_eps of eq. 17 [m/s]")
+        parser.add_argument("--sample-every", type=float, default=0.01, help="time series interval [s]")
+
+    # ------------------------------------------------------------------ set-up
+    def build(self, options, device):
+        if not 0.0 < options.scale <= 1.0:
+            raise InputError(f"--scale must lie in (0, 1], got {options.scale}")
+        L, H = options.box_length, options.plate_height
+        W = options.box_width * options.scale
+        off, o_len, t = options.opening_offset, options.opening_length, options.plate_thickness
+        if off < 0.0 or 2.0 * (off + o_len) >= L:
+            raise InputError(
+                f"--opening-offset {off} with --opening-length {o_len} leaves no plate between the openings "
+                f"in a box {L} m long; use 0 <= offset < {L / 2 - o_len:.3f} m"
+            )
+        spec = SAMPLES[options.sample]
+        count = options.particles if options.particles is not None else int(round(spec["particles"] * options.scale))
+        if count < 1:
+            raise InputError(f"the hopper needs at least one particle, got {count}")
+        shape = hopper_shape(options.sample, options.cells_across, options.middle_axis)
+        material = Material(**MATERIAL, name="table2")
+        rng = np.random.default_rng(options.seed)
+
+        b = SceneBuilder(gravity=(0.0, 0.0, -9.81))
+        b.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), material, name="floor")
+        b.add_plane((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), material, name="wall_x0")
+        b.add_plane((L, 0.0, 0.0), (-1.0, 0.0, 0.0), material, name="wall_x1")
+        b.add_plane((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), material, name="wall_y0")
+        b.add_plane((0.0, W, 0.0), (0.0, -1.0, 0.0), material, name="wall_y1")
+        z_mid, y_mid, y_size = H - 0.5 * t, 0.5 * W, W + 0.02  # plates reach into the side walls
+        plate = (off + o_len, L - off - o_len)
+        b.add_box((0.5 * (plate[0] + plate[1]), y_mid, z_mid), (plate[1] - plate[0], y_size, t), material, name="plate")
+        b.add_box((off + 0.5 * o_len, y_mid, z_mid), (o_len, y_size, t), material, name="door_left")
+        b.add_box((L - off - 0.5 * o_len, y_mid, z_mid), (o_len, y_size, t), material, name="door_right")
+        if off > 0.0:
+            b.add_box((0.5 * off, y_mid, z_mid), (off, y_size, t), material, name="shelf_left")
+            b.add_box((L - 0.5 * off, y_mid, z_mid), (off, y_size, t), material, name="shelf_right")
+
+        positions = _lattice(count, shape.bounding_radius, (L, W), H, rng)
+        b.add_particles(shape, material, positions, orientations=random_quaternion(rng, count))
+        sim = b.build(device, dt=options.dt, friction_speed=options.friction_speed,
+                      features=Features(reduction=options.reduction))
+
+        self._options = options
+        self._geometry = {"box": [L, W, options.box_height], "plate_height": H, "plate_thickness": t,
+                          "plate_x": list(plate), "openings": [[off, off + o_len], [L - off - o_len, L - off]],
+                          "opening_offset": off}
+        self._shape = shape
+        self._door_time = None
+        self._series = {"t": [], "kinetic": [], "retained": [], "mean_speed": [], "outside_box": []}
+        self._snapshots = {}
+        self._snapshot_times = []
+        self._take_snapshot(sim, "start")
+        return sim
+
+    def default_steps(self, options, sim):
+        return int(math.ceil(options.duration / options.dt - 1e-9))
+
+    def sample_interval(self, options, sim):
+        return max(1, int(round(options.sample_every / options.dt)))
+
+    # ------------------------------------------------------------------ during the run
+    def sample(self, sim):
+        o = self._options
+        x = sim.positions()
+        v = sim.velocities()
+        s = self._series
+        s["t"].append(sim.time)
+        s["kinetic"].append(sim.energies()["kinetic"])
+        s["retained"].append(int(np.count_nonzero(x[:, 2] > o.plate_height)))
+        speed = float(np.mean(np.linalg.norm(v, axis=1)))
+        s["mean_speed"].append(speed)
+        L, W = self._geometry["box"][:2]
+        s["outside_box"].append(int(np.count_nonzero((x[:, 0] < 0) | (x[:, 0] > L) | (x[:, 1] < 0) | (x[:, 1] > W)
+                                                     | (x[:, 2] < 0))))
+        if self._door_time is None:
+            if o.door_time is not None:
+                due = sim.time >= o.door_time - 0.5 * o.dt
+            else:
+                due = (sim.time >= o.min_settle_time and speed < o.settle_speed) or sim.time >= o.max_settle_time
+            if due:
+                self._take_snapshot(sim, "doors_open")
+                sim.set_wall_active("door_left", False)
+                sim.set_wall_active("door_right", False)
+                self._door_time = sim.time
+                self._snapshot_times = [self._door_time + dt for dt in (0.25, 0.5, 1.0, 2.0)]
+        elif self._snapshot_times and sim.time >= self._snapshot_times[0] - 0.5 * o.dt:
+            self._snapshot_times.pop(0)
+            self._take_snapshot(sim, f"t{sim.time:.2f}")
+
+    def _take_snapshot(self, sim, label):
+        self._snapshots[label] = (sim.time, sim.positions().astype(np.float32), sim.orientations().astype(np.float32))
+
+    # ------------------------------------------------------------------ results
+    def finish(self, sim):
+        o, g = self._options, self._geometry
+        self._take_snapshot(sim, "end")
+        x, q = sim.positions(), sim.orientations()
+        shape_ids = sim.model.particle_shape.numpy()
+        radius = self._shape.bounding_radius
+        piled = resting_mask(x, radius, [0.0, o.plate_height])
+        on_plate = piled & (x[:, 2] > o.plate_height)
+        on_floor = piled & (x[:, 2] < o.plate_height - o.plate_thickness)
+        verts = [self._shape.vertices]
+        piles = hopper_piles(world_vertices(x[on_plate], q[on_plate], verts, shape_ids[on_plate]),
+                             world_vertices(x[on_floor], q[on_floor], verts, shape_ids[on_floor]),
+                             plate_x=tuple(g["plate_x"]), plate_top=o.plate_height, box_x=(0.0, g["box"][0]),
+                             particle_size=2.0 * radius)
+        inside = bool(np.all((x[:, 0] > 0) & (x[:, 0] < g["box"][0]) & (x[:, 1] > 0) & (x[:, 1] < g["box"][1])
+                             & (x[:, 2] > 0)))
+        arrays = {"shape_vertices": self._shape.vertices.astype(np.float32),
+                  "shape_faces": self._shape.faces.astype(np.int32)}
+        for label, (t, pos, quat) in self._snapshots.items():
+            arrays[f"snap_{label}_positions"] = pos
+            arrays[f"snap_{label}_orientations"] = quat
+            arrays[f"snap_{label}_time"] = np.array(t)
+        return {
+            "sample": o.sample,
+            "particle_count": sim.model.particle_count,
+            "shape": {"name": self._shape.name, "bounding_radius": self._shape.bounding_radius,
+                      "volume": self._shape.volume, "nodes": self._shape.node_count},
+            "geometry": g,
+            "door_open_time": self._door_time,
+            "retained": int(np.count_nonzero(x[:, 2] > o.plate_height)),
+            "in_flight_at_end": int(np.count_nonzero(~piled)),
+            "all_inside_box": inside,
+            "upper_left_angle": piles["upper"]["left_angle"],
+            "upper_right_angle": piles["upper"]["right_angle"],
+            "upper_mean_angle": piles["upper_mean_angle"],
+            "lower_angles": {side: {"inner": p["inner_angle"], "outer": p["outer_angle"]}
+                             for side, p in piles["lower"].items()},
+            "lower_mean_angle": piles["lower_mean_angle"],
+            "mean_angle": piles["mean_angle"],
+            "piles": piles,
+            "paper": PAPER[o.sample],
+            "series": self._series,
+            "snapshot_labels": list(self._snapshots),
+            "_arrays": arrays,
+        }
+
+    def plot(self, metrics, path):
+        from sdfdem.plotting import plot_hopper
+
+        plot_hopper(metrics, path)
+
+
+def _lattice(count: int, radius: float, box_xy: tuple[float, float], plate_height: float,
+             rng: np.random.Generator) -> np.ndarray:
+    """``count`` centres on a jittered cubic lattice above the plate, bounding spheres apart."""
+    spacing = 2.3 * radius
+    jitter = 0.05 * spacing
+    margin = radius + jitter + 1e-4
+    nx = int((box_xy[0] - 2.0 * margin) // spacing) + 1
+    ny = int((box_xy[1] - 2.0 * margin) // spacing) + 1
+    if nx < 1 or ny < 1:
+        raise InputError(f"the box ({box_xy[0]} x {box_xy[1]} m) is narrower than one particle ({2 * radius:.4f} m)")
+    nz = int(math.ceil(count / (nx * ny)))
+    x0 = 0.5 * (box_xy[0] - (nx - 1) * spacing)
+    y0 = 0.5 * (box_xy[1] - (ny - 1) * spacing)
+    ii = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"), -1).reshape(-1, 3)
+    ii = ii[np.lexsort((ii[:, 0], ii[:, 1], ii[:, 2]))][:count]  # fill from the bottom layer up
+    pos = np.empty((count, 3))
+    pos[:, 0] = x0 + ii[:, 0] * spacing
+    pos[:, 1] = y0 + ii[:, 1] * spacing
+    pos[:, 2] = plate_height + radius + jitter + 1e-3 + ii[:, 2] * spacing
+    return pos + rng.uniform(-jitter, jitter, size=pos.shape)
+
+
+SCENE = HopperScene()
