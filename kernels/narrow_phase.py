@@ -1,7 +1,7 @@
 """Narrow phase: surface nodes of one body sampled in the SDF of the other, both ways (eqs. 5-9).
 
-Work item = (pair, direction, node); a fixed number of threads strides over the items of the
-pairs found this step, so the launch size never depends on a host-side count (graph capture).
+Work item = (pair, direction, chunk of nodes); a fixed number of threads strides over the items of
+the pairs found this step, so the launch size never depends on a host-side count (graph capture).
 Direction 0 tests the nodes of j in the SDF of i, direction 1 the nodes of i in the SDF of j.
 
 For a node P of body B that lies inside body A (SDF < 0): depth d = -SDF, normal n = normalised
@@ -25,9 +25,15 @@ wp.set_module_options({"enable_backward": False})
 
 @functools.lru_cache(maxsize=None)
 def make_narrow_phase_kernel(
-    damping: bool, friction: bool, rotation: bool, potential_normal: bool, track_energy: bool, track_depth: bool
+    damping: bool, friction: bool, rotation: bool, potential_normal: bool, track_energy: bool, track_depth: bool,
+    nodes_per_item: int,
 ):
     """Narrow-phase kernel compiled for exactly the features a scene uses.
+
+    A work item is (pair, direction, chunk of ``nodes_per_item`` nodes): the pair's transforms are
+    loaded once per item and its contacts summed in registers, then added to the pair with one
+    atomic per item. Small chunks spread a pair over many GPU threads; on the CPU one chunk holds
+    all nodes.
 
     With ``potential_normal`` the Hertz term is scaled by |grad SDF| of the trilinear field, which
     makes the elastic force the exact gradient of the energy (8/15) E* sqrt(R*) d^(5/2) of the
@@ -35,6 +41,7 @@ def make_narrow_phase_kernel(
     unit normal, which is not a gradient where |grad SDF| != 1 (near edges and vertices).
     """
     contact_force = make_contact_force(damping, friction)
+    chunk = int(nodes_per_item)
 
     @wp.kernel(enable_backward=False, module="unique", module_options={"enable_backward": False})
     def narrow_phase(
@@ -56,7 +63,7 @@ def make_narrow_phase_kernel(
         material_pair_damping: wp.array(dtype=float),
         material_pair_friction: wp.array(dtype=float),
         friction_speed: float,
-        max_nodes: int,
+        chunks_per_pair_dir: int,
         pair_capacity: int,
         thread_count: int,
         # Data in:
@@ -76,10 +83,10 @@ def make_narrow_phase_kernel(
     ):
         tid = wp.tid()
         pair_total = wp.min(pair_count_in[0], pair_capacity)
-        work = pair_total * 2 * max_nodes
+        work = pair_total * 2 * chunks_per_pair_dir
         for item in range(tid, work, thread_count):
-            node = item % max_nodes
-            pair_dir = item // max_nodes
+            pair_dir = item // chunks_per_pair_dir
+            first_node = (item % chunks_per_pair_dir) * chunk
             p = pair_dir // 2
             ij = pairs_in[p]
             a = ij[0]  # body whose SDF is sampled
@@ -87,79 +94,91 @@ def make_narrow_phase_kernel(
             if pair_dir % 2 == 1:
                 a = ij[1]
                 b = ij[0]
+            shape_a = particle_shape[a]
             shape_b = particle_shape[b]
-            if node >= shape_node_count[shape_b]:
+            last_node = wp.min(first_node + chunk, shape_node_count[shape_b])
+            if first_node >= last_node:
                 continue
             # geometry relative to A's centre, in float32 (the difference of centres is taken in float64)
             d_ab = wp.vec3(particle_position_in[b] - particle_position_in[a])
             q_a = wp.quat(particle_orientation_in[a])
             q_b = wp.quat(particle_orientation_in[b])
-            rel = d_ab + wp.quat_rotate(q_b, node_position[shape_node_start[shape_b] + node])
-            if wp.length_sq(rel) >= particle_radius[a] * particle_radius[a]:
-                continue  # outside A's bounding sphere: rejected before any sampling
-            shape_a = particle_shape[a]
-            s = sdf_sample(
-                sdf_values,
-                shape_sdf_offset[shape_a],
-                shape_sdf_dims[shape_a],
-                shape_sdf_origin[shape_a],
-                shape_sdf_dx[shape_a],
-                wp.quat_rotate_inv(q_a, rel),
-            )
-            if s.inside_grid == 0 or s.value >= 0.0:
-                continue
-            grad_len = wp.length(s.gradient)
-            if grad_len == 0.0:
-                continue
-            depth = -s.value
-            normal = wp.quat_rotate(q_a, s.gradient / grad_len)
-            arm_a = rel + (0.5 * depth) * normal  # contact point x_c - x_a (eq. 9)
-            arm_b = arm_a - d_ab  # x_c - x_b
-            v_rel = particle_velocity_in[b] - particle_velocity_in[a]
-            if wp.static(rotation):
-                v_rel = (
-                    v_rel
-                    + wp.cross(particle_angular_velocity_in[b], arm_b)
-                    - wp.cross(particle_angular_velocity_in[a], arm_a)
-                )
             r_a = particle_radius[a]
             r_b = particle_radius[b]
-            m_a = particle_mass[a]
-            m_b = particle_mass[b]
-            mat = particle_material[a] * material_count + particle_material[b]
-            e_star = material_pair_e_star[mat]
-            r_star = r_a * r_b / (r_a + r_b)
-            elastic_scale = float(1.0)
-            if wp.static(potential_normal):
-                elastic_scale = grad_len
-            force_b = contact_force(
-                depth,
-                normal,
-                elastic_scale,
-                v_rel,
-                e_star,
-                r_star,
-                m_a * m_b / (m_a + m_b),
-                material_pair_damping[mat],
-                material_pair_friction[mat],
-                friction_speed,
-            )
-            torque_a = wp.cross(arm_a, -force_b)
-            torque_b = wp.cross(arm_b, force_b)
-            if a == ij[0]:  # B = j
-                wp.atomic_add(pair_force_out, p, force_b)
+            sdf_offset = shape_sdf_offset[shape_a]
+            sdf_dims = shape_sdf_dims[shape_a]
+            sdf_origin = shape_sdf_origin[shape_a]
+            sdf_dx = shape_sdf_dx[shape_a]
+            nodes_b = shape_node_start[shape_b]
+            f_sum = wp.vec3(0.0)
+            t_a_sum = wp.vec3(0.0)
+            t_b_sum = wp.vec3(0.0)
+            e_sum = float(0.0)
+            count = int(0)
+            for node in range(first_node, last_node):
+                rel = d_ab + wp.quat_rotate(q_b, node_position[nodes_b + node])
+                if wp.length_sq(rel) >= r_a * r_a:
+                    continue  # outside A's bounding sphere: rejected before any sampling
+                s = sdf_sample(sdf_values, sdf_offset, sdf_dims, sdf_origin, sdf_dx, wp.quat_rotate_inv(q_a, rel))
+                if s.inside_grid == 0 or s.value >= 0.0:
+                    continue
+                grad_len = wp.length(s.gradient)
+                if grad_len == 0.0:
+                    continue
+                depth = -s.value
+                normal = wp.quat_rotate(q_a, s.gradient / grad_len)
+                arm_a = rel + (0.5 * depth) * normal  # contact point x_c - x_a (eq. 9)
+                arm_b = arm_a - d_ab  # x_c - x_b
+                v_rel = particle_velocity_in[b] - particle_velocity_in[a]
                 if wp.static(rotation):
-                    wp.atomic_add(pair_torque_i_out, p, torque_a)
-                    wp.atomic_add(pair_torque_j_out, p, torque_b)
+                    v_rel = (
+                        v_rel
+                        + wp.cross(particle_angular_velocity_in[b], arm_b)
+                        - wp.cross(particle_angular_velocity_in[a], arm_a)
+                    )
+                m_a = particle_mass[a]
+                m_b = particle_mass[b]
+                mat = particle_material[a] * material_count + particle_material[b]
+                e_star = material_pair_e_star[mat]
+                r_star = r_a * r_b / (r_a + r_b)
+                elastic_scale = float(1.0)
+                if wp.static(potential_normal):
+                    elastic_scale = grad_len
+                force_b = contact_force(
+                    depth,
+                    normal,
+                    elastic_scale,
+                    v_rel,
+                    e_star,
+                    r_star,
+                    m_a * m_b / (m_a + m_b),
+                    material_pair_damping[mat],
+                    material_pair_friction[mat],
+                    friction_speed,
+                )
+                f_sum = f_sum + force_b
+                if wp.static(rotation):
+                    t_a_sum = t_a_sum + wp.cross(arm_a, -force_b)
+                    t_b_sum = t_b_sum + wp.cross(arm_b, force_b)
+                if wp.static(track_energy):
+                    e_sum = e_sum + hertz_energy(depth, e_star, r_star)
+                if wp.static(track_depth):
+                    wp.atomic_max(max_depth_out, 0, depth)
+                count = count + 1
+            if count == 0:
+                continue
+            if a == ij[0]:  # B = j: f_sum is the force on j
+                wp.atomic_add(pair_force_out, p, f_sum)
+                if wp.static(rotation):
+                    wp.atomic_add(pair_torque_i_out, p, t_a_sum)
+                    wp.atomic_add(pair_torque_j_out, p, t_b_sum)
             else:  # B = i
-                wp.atomic_add(pair_force_out, p, -force_b)
+                wp.atomic_add(pair_force_out, p, -f_sum)
                 if wp.static(rotation):
-                    wp.atomic_add(pair_torque_i_out, p, torque_b)
-                    wp.atomic_add(pair_torque_j_out, p, torque_a)
-            wp.atomic_add(pair_contacts_out, p, 1)
+                    wp.atomic_add(pair_torque_i_out, p, t_b_sum)
+                    wp.atomic_add(pair_torque_j_out, p, t_a_sum)
+            wp.atomic_add(pair_contacts_out, p, count)
             if wp.static(track_energy):
-                wp.atomic_add(pair_energy_out, p, hertz_energy(depth, e_star, r_star))
-            if wp.static(track_depth):
-                wp.atomic_max(max_depth_out, 0, depth)
+                wp.atomic_add(pair_energy_out, p, e_sum)
 
     return narrow_phase

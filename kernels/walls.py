@@ -8,9 +8,10 @@ Two kinds of wall, both rigid and immovable (R* = R_i and m* = m_i in the contac
   inside the box and, as normal, the outward normal of the nearest face (the direction of the
   SDF gradient), e.g. the hopper's plate and trap-doors.
 
-Contact point: ``node + (d/2) n`` (eq. 9 with an exact distance). The contact points of one
-(particle, wall) pair are accumulated, then averaged or summed like particle pairs (eq. 20); the
-reaction on each wall is accumulated for reporting (e.g. the floor's normal force). Only the
+Contact point: ``node + (d/2) n`` (eq. 9 with an exact distance). One thread per particle visits
+the walls its bounding sphere reaches and all its nodes against each; the contact points of one
+(particle, wall) pair are averaged or summed like particle pairs (eq. 20) and added to the
+particle; the reaction on each wall is accumulated for reporting (e.g. the floor's normal force). Only the
 particles' nodes are tested: a box edge can press into a particle between its nodes by up to
 about the node spacing before a node meets the box.
 """
@@ -71,9 +72,10 @@ def box_distance(p_rel: wp.vec3, rotation: wp.quat, half: wp.vec3) -> float:
 
 
 @functools.lru_cache(maxsize=None)
-def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxes: bool, track_energy: bool,
-                             track_depth: bool):
-    """Kernel over (particle, node): accumulate wall contacts into per-(particle, wall) sums."""
+def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxes: bool, average: bool,
+                             track_energy: bool, track_depth: bool):
+    """Kernel over particles: contacts of the particle's nodes with every wall near it, each wall's
+    contact points averaged or summed (eq. 20) and added to the particle's force and torque."""
     contact_force = make_contact_force(damping, friction)
 
     @wp.kernel(enable_backward=False, module="unique", module_options={"enable_backward": False})
@@ -91,7 +93,6 @@ def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxe
         material_pair_damping: wp.array(dtype=float),
         material_pair_friction: wp.array(dtype=float),
         friction_speed: float,
-        max_nodes: int,
         wall_count: int,
         wall_kind: wp.array(dtype=int),
         wall_position: wp.array(dtype=wp.vec3d),
@@ -106,27 +107,29 @@ def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxe
         particle_velocity_in: wp.array(dtype=wp.vec3),
         particle_angular_velocity_in: wp.array(dtype=wp.vec3),
         # Out:
-        wall_force_out: wp.array(dtype=wp.vec3),
-        wall_torque_out: wp.array(dtype=wp.vec3),
-        wall_contacts_out: wp.array(dtype=int),
-        wall_energy_out: wp.array(dtype=float),
+        particle_force_out: wp.array(dtype=wp.vec3),
+        particle_torque_out: wp.array(dtype=wp.vec3),
+        wall_reaction_out: wp.array(dtype=wp.vec3),
+        energy_out: wp.array(dtype=float),
         max_depth_out: wp.array(dtype=float),
     ):
-        tid = wp.tid()
-        i = tid // max_nodes
-        node = tid % max_nodes
-        shape = particle_shape[i]
-        if node >= shape_node_count[shape]:
-            return
+        i = wp.tid()
         x = particle_position_in[i]
         r = particle_radius[i]
-        node_arm = wp.vec3(0.0)  # node - particle centre
-        have_node = int(0)
+        shape = particle_shape[i]
+        first = shape_node_start[shape]
+        nodes = shape_node_count[shape]
+        q = wp.quat(particle_orientation_in[i])
+        v_i = particle_velocity_in[i]
+        w_i = particle_angular_velocity_in[i]
+        m_i = particle_mass[i]
+        force_total = wp.vec3(0.0)
+        torque_total = wp.vec3(0.0)
         for w in range(wall_count):
             if wall_active[w] == 0:
                 continue
             kind = wall_kind[w]
-            centre_rel = wp.vec3(x - wall_position[w])  # particle centre relative to the wall's point
+            centre_rel = wp.vec3(x - wall_position[w])  # particle centre relative to the wall, float64 difference
             # bounding sphere clear of the wall: no node can touch it
             if kind == WALL_PLANE:
                 if wp.dot(centre_rel, wall_normal[w]) >= r:
@@ -135,90 +138,53 @@ def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxe
                 if kind == WALL_BOX:
                     if box_distance(centre_rel, wall_orientation[w], wall_half_extent[w]) >= r:
                         continue
-            if have_node == 0:
-                q = wp.quat(particle_orientation_in[i])
-                node_arm = wp.quat_rotate(q, node_position[shape_node_start[shape] + node])
-                have_node = 1
-            depth = float(0.0)
-            n = wall_normal[w]
-            if kind == WALL_PLANE:
-                depth = -wp.dot(centre_rel + node_arm, n)
-            if wp.static(boxes):
-                if kind == WALL_BOX:
-                    c = box_contact(centre_rel + node_arm, wall_orientation[w], wall_half_extent[w])
-                    depth = c.depth
-                    n = c.normal
-            if depth <= 0.0:
-                continue
-            arm = node_arm + (0.5 * depth) * n  # contact point - particle centre
-            v_rel = particle_velocity_in[i]
-            if wp.static(rotation):
-                v_rel = v_rel + wp.cross(particle_angular_velocity_in[i], arm)
             mat = wall_material[w] * material_count + particle_material[i]
             e_star = material_pair_e_star[mat]
-            f = contact_force(
-                depth,
-                n,
-                1.0,
-                v_rel,
-                e_star,
-                r,
-                particle_mass[i],
-                material_pair_damping[mat],
-                material_pair_friction[mat],
-                friction_speed,
-            )
-            slot = i * wall_count + w
-            wp.atomic_add(wall_force_out, slot, f)
-            if wp.static(rotation):
-                wp.atomic_add(wall_torque_out, slot, wp.cross(arm, f))
-            wp.atomic_add(wall_contacts_out, slot, 1)
-            if wp.static(track_energy):
-                wp.atomic_add(wall_energy_out, slot, hertz_energy(depth, e_star, r))
-            if wp.static(track_depth):
-                wp.atomic_max(max_depth_out, 0, depth)
-
-    return wall_contacts
-
-
-@functools.lru_cache(maxsize=None)
-def make_wall_reduce_kernel(average: bool, rotation: bool, track_energy: bool):
-    """Kernel over particles: fold the (particle, wall) sums into the particle, then reset them."""
-
-    @wp.kernel(enable_backward=False, module="unique", module_options={"enable_backward": False})
-    def wall_reduce(
-        # Model:
-        wall_count: int,
-        # Data in/out (reset after reading):
-        wall_force: wp.array(dtype=wp.vec3),
-        wall_torque: wp.array(dtype=wp.vec3),
-        wall_contacts: wp.array(dtype=int),
-        wall_energy: wp.array(dtype=float),
-        # Out:
-        particle_force_out: wp.array(dtype=wp.vec3),
-        particle_torque_out: wp.array(dtype=wp.vec3),
-        wall_reaction_out: wp.array(dtype=wp.vec3),
-        energy_out: wp.array(dtype=float),
-    ):
-        i = wp.tid()
-        for w in range(wall_count):
-            slot = i * wall_count + w
-            count = wall_contacts[slot]
+            beta = material_pair_damping[mat]
+            mu = material_pair_friction[mat]
+            f_sum = wp.vec3(0.0)
+            t_sum = wp.vec3(0.0)
+            e_sum = float(0.0)
+            count = int(0)
+            for k in range(nodes):
+                node_arm = wp.quat_rotate(q, node_position[first + k])  # node - particle centre
+                depth = float(0.0)
+                n = wall_normal[w]
+                if kind == WALL_PLANE:
+                    depth = -wp.dot(centre_rel + node_arm, n)
+                if wp.static(boxes):
+                    if kind == WALL_BOX:
+                        c = box_contact(centre_rel + node_arm, wall_orientation[w], wall_half_extent[w])
+                        depth = c.depth
+                        n = c.normal
+                if depth <= 0.0:
+                    continue
+                arm = node_arm + (0.5 * depth) * n  # contact point - particle centre
+                v_rel = v_i
+                if wp.static(rotation):
+                    v_rel = v_rel + wp.cross(w_i, arm)
+                f = contact_force(depth, n, 1.0, v_rel, e_star, r, m_i, beta, mu, friction_speed)
+                f_sum = f_sum + f
+                if wp.static(rotation):
+                    t_sum = t_sum + wp.cross(arm, f)
+                if wp.static(track_energy):
+                    e_sum = e_sum + hertz_energy(depth, e_star, r)
+                if wp.static(track_depth):
+                    wp.atomic_max(max_depth_out, 0, depth)
+                count = count + 1
             if count == 0:
                 continue
             scale = float(1.0)
             if wp.static(average):
                 scale = 1.0 / float(count)
-            f = scale * wall_force[slot]
-            particle_force_out[i] = particle_force_out[i] + f
-            wp.atomic_sub(wall_reaction_out, w, f)
-            wall_force[slot] = wp.vec3(0.0)
-            wall_contacts[slot] = 0
-            if wp.static(rotation):
-                particle_torque_out[i] = particle_torque_out[i] + scale * wall_torque[slot]
-                wall_torque[slot] = wp.vec3(0.0)
+            force_total = force_total + scale * f_sum
+            torque_total = torque_total + scale * t_sum
+            wp.atomic_sub(wall_reaction_out, w, scale * f_sum)
             if wp.static(track_energy):
-                wp.atomic_add(energy_out, 0, scale * wall_energy[slot])
-                wall_energy[slot] = 0.0
+                wp.atomic_add(energy_out, 0, scale * e_sum)
+        # one thread per particle, launched after the pair reduction: a plain add is race-free
+        particle_force_out[i] = particle_force_out[i] + force_total
+        if wp.static(rotation):
+            particle_torque_out[i] = particle_torque_out[i] + torque_total
 
-    return wall_reduce
+    return wall_contacts

@@ -408,7 +408,6 @@ class SceneBuilder:
 
 
 def _allocate_contacts(dev, model: Model, capacity: int) -> Contacts:
-    slots = model.particle_count * max(model.wall_count, 1)
     walls = max(model.wall_count, 1)
     return Contacts(
         pair_capacity=capacity,
@@ -419,10 +418,6 @@ def _allocate_contacts(dev, model: Model, capacity: int) -> Contacts:
         pair_torque_j=wp.zeros(capacity, dtype=wp.vec3, device=dev),
         pair_contacts=wp.zeros(capacity, dtype=int, device=dev),
         pair_energy=wp.zeros(capacity, dtype=float, device=dev),
-        wall_force=wp.zeros(slots, dtype=wp.vec3, device=dev),
-        wall_torque=wp.zeros(slots, dtype=wp.vec3, device=dev),
-        wall_contacts=wp.zeros(slots, dtype=int, device=dev),
-        wall_energy=wp.zeros(slots, dtype=float, device=dev),
         wall_reaction=wp.zeros(walls, dtype=wp.vec3, device=dev),
         elastic_energy=wp.zeros(1, dtype=float, device=dev),
         max_depth=wp.zeros(1, dtype=float, device=dev),

@@ -150,14 +150,6 @@ class Contacts:
     """Contact points of each pair this step, int32, shape (pair_capacity,)."""
     pair_energy: wp.array
     """Summed Hertz energy of each pair's contact points [J], float32, shape (pair_capacity,)."""
-    wall_force: wp.array
-    """Per (particle, wall) summed contact force [N], vec3, shape (N * max(W, 1),)."""
-    wall_torque: wp.array
-    """Per (particle, wall) summed torque [N m], vec3, shape (N * max(W, 1),)."""
-    wall_contacts: wp.array
-    """Per (particle, wall) contact points, int32, shape (N * max(W, 1),)."""
-    wall_energy: wp.array
-    """Per (particle, wall) summed Hertz energy [J], float32, shape (N * max(W, 1),)."""
     wall_reaction: wp.array
     """Force of the particles on each wall this step [N], vec3, shape (max(W, 1),)."""
     elastic_energy: wp.array

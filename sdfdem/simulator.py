@@ -25,8 +25,12 @@ from .kernels.broad_phase import find_pairs_kernel
 from .kernels.integrate import make_integrate_kernels
 from .kernels.narrow_phase import make_narrow_phase_kernel
 from .kernels.pair_reduce import make_pair_reduce_kernel
-from .kernels.walls import make_wall_contact_kernel, make_wall_reduce_kernel
+from .kernels.walls import make_wall_contact_kernel
 from .model import Contacts, Model, State
+
+
+#: Surface nodes per narrow-phase work item on CUDA (see make_narrow_phase_kernel).
+NODES_PER_ITEM_CUDA = 8
 
 
 def _grid_dim(n: int) -> int:
@@ -49,17 +53,20 @@ class Simulator:
         self.use_graph = True if use_graph is None else bool(use_graph)
         f = model.features
         self._integrate_begin, self._integrate_end = make_integrate_kernels(f.gravity, f.rotation)
+        # nodes per narrow-phase work item: all of a body's nodes on the CPU (one thread runs
+        # everything there), a few on CUDA so that one pair spreads over many threads
+        self._nodes_per_item = model.max_nodes if self.device.is_cpu else min(model.max_nodes, NODES_PER_ITEM_CUDA)
+        self._chunks = -(-model.max_nodes // self._nodes_per_item)
         self._narrow = make_narrow_phase_kernel(
             f.damping, f.friction, f.rotation, f.normal_force == NormalForce.POTENTIAL, f.track_energy,
-            f.track_max_depth
+            f.track_max_depth, self._nodes_per_item
         )
         average = f.reduction == ContactReduction.AVERAGE
         self._reduce = make_pair_reduce_kernel(average, f.rotation, f.track_energy)
         if f.walls:
             self._wall_contacts = make_wall_contact_kernel(
-                f.damping, f.friction, f.rotation, model.has_boxes, f.track_energy, f.track_max_depth
+                f.damping, f.friction, f.rotation, model.has_boxes, average, f.track_energy, f.track_max_depth
             )
-            self._wall_reduce = make_wall_reduce_kernel(average, f.rotation, f.track_energy)
         self._grid_cell = 2.0 * model.max_radius
         dim = _grid_dim(model.particle_count)
         self._grid = wp.HashGrid(dim, dim, dim, device=self.device, dtype=wp.float64)
@@ -99,7 +106,7 @@ class Simulator:
             inputs=[m.sdf_values, m.shape_sdf_offset, m.shape_sdf_dims, m.shape_sdf_origin, m.shape_sdf_dx,
                     m.shape_node_start, m.shape_node_count, m.node_position, m.particle_shape, m.particle_material,
                     m.particle_radius, m.particle_mass, len(m.materials), m.material_pair_e_star,
-                    m.material_pair_damping, m.material_pair_friction, m.friction_speed, m.max_nodes,
+                    m.material_pair_damping, m.material_pair_friction, m.friction_speed, self._chunks,
                     c.pair_capacity, self._threads, s.position, s.orientation, s.velocity, s.angular_velocity,
                     c.pair_count, c.pairs],
             outputs=[c.pair_force, c.pair_torque_i, c.pair_torque_j, c.pair_contacts, c.pair_energy, c.max_depth],
@@ -115,20 +122,14 @@ class Simulator:
             c.wall_reaction.zero_()
             self._launch(
                 self._wall_contacts,
-                dim=m.particle_count * m.max_nodes,
+                dim=m.particle_count,
                 inputs=[m.shape_node_start, m.shape_node_count, m.node_position, m.particle_shape,
                         m.particle_material, m.particle_radius, m.particle_mass, len(m.materials),
                         m.material_pair_e_star, m.material_pair_damping, m.material_pair_friction, m.friction_speed,
-                        m.max_nodes, m.wall_count, m.wall_kind, m.wall_position, m.wall_normal,
-                        m.wall_orientation, m.wall_half_extent, m.wall_material, m.wall_active, s.position,
-                        s.orientation, s.velocity, s.angular_velocity],
-                outputs=[c.wall_force, c.wall_torque, c.wall_contacts, c.wall_energy, c.max_depth],
-            )
-            self._launch(
-                self._wall_reduce,
-                dim=m.particle_count,
-                inputs=[m.wall_count, c.wall_force, c.wall_torque, c.wall_contacts, c.wall_energy],
-                outputs=[s.force, s.torque, c.wall_reaction, c.elastic_energy],
+                        m.wall_count, m.wall_kind, m.wall_position, m.wall_normal, m.wall_orientation,
+                        m.wall_half_extent, m.wall_material, m.wall_active, s.position, s.orientation, s.velocity,
+                        s.angular_velocity],
+                outputs=[s.force, s.torque, c.wall_reaction, c.elastic_energy, c.max_depth],
             )
 
     def _launch_step(self) -> None:

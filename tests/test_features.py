@@ -48,7 +48,7 @@ def test_features_that_are_used_are_compiled_in():
     f = sim.model.features
     assert f.gravity and f.friction and f.damping and f.walls
     sim.step(2)
-    assert "wall_contacts" in sim.kernels_per_step and "wall_reduce" in sim.kernels_per_step
+    assert "wall_contacts" in sim.kernels_per_step
     narrow = generated_source(sim._narrow)
     assert "mu * wp.max(f_n" in narrow and "beta * wp.sqrt" in narrow
     assert "accel = accel + gravity_accel" in generated_source(sim._integrate_begin)
