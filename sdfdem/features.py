@@ -17,7 +17,6 @@ class ContactReduction(enum.Enum):
     """Add them as they are."""
 
 
-@dataclass(frozen=True)
 class NormalForce(enum.Enum):
     """How the Hertz force of a node inside another body's SDF is directed and sized."""
 

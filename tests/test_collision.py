@@ -42,3 +42,14 @@ def test_off_symmetric_icosahedron_collision_spins_up_and_conserves_energy(devic
     assert np.linalg.norm(v1[:, 1:]) > 1e-3 * np.linalg.norm(v1), "and the particles leave off the axis"
     assert m["momentum_change_relative"] < 1e-4
     assert m["angular_momentum_change"] < 1e-6
+
+
+@pytest.mark.parametrize("shape", ["sphere", "icosahedron"])
+def test_summed_potential_contact_conserves_energy_at_any_orientation(shape, device):
+    """With the summing rule and the potential-consistent normal force the contact force is the
+    gradient of an elastic energy, so kinetic energy comes back whatever the orientation (the
+    paper's averaging rule does not have this property: see README)."""
+    for seed in range(4):
+        m = run(device, shape=shape, orientation="random", seed=seed, reduction="sum")
+        assert m["contact"]
+        assert abs(m["kinetic_ratio"] - 1.0) < 1e-3, f"seed {seed}: {m['kinetic_ratio']}"

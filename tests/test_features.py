@@ -75,3 +75,14 @@ def test_graph_replay_equals_plain_launches(device):
     else:  # float atomics may add in another order on the GPU
         assert np.allclose(a, b, atol=1e-7) and np.allclose(plain.velocities(), graph.velocities(), atol=1e-6)
     assert not np.allclose(plain.velocities(), [[0.1, 0, 0], [-0.1, 0, 0]]), "the particles must have interacted"
+
+
+def test_normal_force_choice_compiles_different_kernels():
+    from sdfdem.features import NormalForce
+
+    assert NormalForce.PAPER != NormalForce.POTENTIAL
+    paper = two_spheres().build("cpu", dt=1e-5, features=Features(normal_force="paper"))
+    potential = two_spheres().build("cpu", dt=1e-5)
+    assert potential.model.features.normal_force is NormalForce.POTENTIAL
+    assert "elastic_scale = grad_len" in generated_source(potential._narrow)
+    assert "elastic_scale = grad_len" not in generated_source(paper._narrow)
