@@ -8,6 +8,7 @@ well kinetic energy is kept, over random orientations, for each pair rule (avera
 from __future__ import annotations
 
 import argparse
+import sys
 import os
 
 import numpy as np
@@ -54,7 +55,7 @@ def main(argv=None):
         print(key, {k: round(float(v), 5) for k, v in summary[key].items()})
     out = os.path.join(args.out, f"{args.shape}_random_orientations_{device_name.split()[0].lower()}.json")
     write_json(out, {"device_name": device_name, "shape": args.shape, "count": args.count, "summary": summary,
-                     "runs": rows, "command": "python -m benchmarks.collision_orientations " + " ".join(argv or [])})
+                     "runs": rows, "command": "python -m benchmarks.collision_orientations " + " ".join(sys.argv[1:] if argv is None else argv)})
     print("wrote", out)
 
 

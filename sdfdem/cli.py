@@ -18,6 +18,12 @@ def _run_parser(scene) -> argparse.ArgumentParser:
     common.add_argument("--json", default=None, metavar="PATH", help="write the run's metrics as JSON")
     common.add_argument("--png", default=None, metavar="PATH", help="write the scene's picture(s)")
     common.add_argument("--quiet", action="store_true", help="no progress bar, no Warp messages")
+    common.add_argument("--usd", default=None, metavar="PATH", help="stream the run to a USD stage (.usda/.usd)")
+    usd_every = common.add_mutually_exclusive_group()
+    usd_every.add_argument("--usd-every", type=int, default=None, metavar="N", help="a USD frame every N steps")
+    usd_every.add_argument("--usd-interval", type=float, default=None, metavar="T",
+                           help="a USD frame every T simulated seconds (default: the scene's sample interval)")
+    common.add_argument("--usd-velocities", action="store_true", help="also write velocities to USD")
     scene.add_arguments(parser.add_argument_group(f"scene {scene.name}"))
     return parser
 
@@ -46,6 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     plot = sub.add_parser("plot", help="draw a scene's picture(s) from its JSON")
     plot.add_argument("json_path")
     plot.add_argument("png_path")
+    info = sub.add_parser("usd-info", help="print what a USD stage written by sdfdem holds")
+    info.add_argument("usd_path")
     if argv[:1] == ["run"] and (len(argv) < 2 or argv[1].startswith("-")):
         top.parse_args(argv + (["--help"] if len(argv) < 2 else []))
     args, rest = top.parse_known_args(argv[:2] if argv[:1] == ["run"] else argv)
@@ -53,6 +61,12 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "list":
             for name in names():
                 print(f"{name:12s} {get_scene(name).help}")
+            return 0
+        if args.command == "usd-info":
+            from .usd_output import usd_info
+
+            for key, value in usd_info(args.usd_path).items():
+                print(f"{key:22s} {value}")
             return 0
         if args.command == "plot":
             from .scene import read_json
@@ -65,12 +79,15 @@ def main(argv: list[str] | None = None) -> int:
         options = _run_parser(scene).parse_args(argv[2:])
         from .scene import run_scene
 
-        run_opts = {k: getattr(options, k) for k in ("device", "steps", "time", "json", "png", "quiet")}
+        run_opts = {k: getattr(options, k) for k in ("device", "steps", "time", "json", "png", "quiet", "usd",
+                                                      "usd_every", "usd_interval", "usd_velocities")}
         for k in run_opts:
             delattr(options, k)
         metrics = run_scene(scene, options, device=run_opts["device"], steps=run_opts["steps"],
                             sim_time=run_opts["time"], json_path=run_opts["json"], png_path=run_opts["png"],
-                            progress=False if run_opts["quiet"] else None)
+                            progress=False if run_opts["quiet"] else None, usd_path=run_opts["usd"],
+                            usd_every_steps=run_opts["usd_every"], usd_every_time=run_opts["usd_interval"],
+                            usd_velocities=run_opts["usd_velocities"])
         print(_summary_line(metrics))
         return 0
     except SdfdemError as exc:

@@ -88,7 +88,8 @@ def _progress_bar(total_steps: int, dt: float, enabled: bool):
 
 def run_scene(scene: Scene, options: argparse.Namespace, *, device=None, steps: int | None = None,
               sim_time: float | None = None, json_path: str | None = None, png_path: str | None = None,
-              progress: bool | None = None) -> dict:
+              progress: bool | None = None, usd_path: str | None = None, usd_every_steps: int | None = None,
+              usd_every_time: float | None = None, usd_velocities: bool = False) -> dict:
     """Build and run ``scene``; return its metrics (also written to ``json_path``).
 
     Args:
@@ -99,6 +100,9 @@ def run_scene(scene: Scene, options: argparse.Namespace, *, device=None, steps: 
         json_path: where to write the metrics as JSON.
         png_path: where to write the scene's picture(s).
         progress: show a progress bar (default: when stderr is a terminal).
+        usd_path: stream the run to this USD stage (see :mod:`sdfdem.usd_output`), one frame every
+            ``usd_every_steps`` steps or ``usd_every_time`` seconds (default: the scene's sample
+            interval); ``usd_velocities`` adds velocities and angular velocities.
     """
     dev = resolve_device(device)
     t0 = time.perf_counter()
@@ -118,28 +122,48 @@ def run_scene(scene: Scene, options: argparse.Namespace, *, device=None, steps: 
         raise InputError(f"steps must be >= 1, got {steps!r}")
     steps = int(steps)
     interval = max(1, int(scene.sample_interval(options, sim)))
+    recorder = None
+    if usd_path:
+        from .usd_output import UsdRecorder
+
+        if usd_every_steps is None and usd_every_time is None:
+            usd_every_steps = interval
+        recorder = UsdRecorder(usd_path, sim, every_steps=usd_every_steps, every_time=usd_every_time,
+                               velocities=usd_velocities)
     bar = _progress_bar(steps, sim.dt, sys.stderr.isatty() if progress is None else progress)
     scene.sample(sim)
     t1 = time.perf_counter()
     first_chunk_s = None
     done = 0
+    next_sample = interval
     try:
+        if recorder is not None:
+            recorder.record()
         while done < steps:
-            chunk = min(interval, steps - done)
+            chunk = min(next_sample - done, steps - done)
+            if recorder is not None:
+                chunk = min(chunk, recorder.steps_to_next())
             scene.before_chunk(sim)
             sim.step(chunk)
             done += chunk
+            if recorder is not None and recorder.due():
+                recorder.record()
+            if done < next_sample and done < steps:
+                continue
+            next_sample += interval
             scene.sample(sim)
             if first_chunk_s is None:
                 first_chunk_s = time.perf_counter() - t1  # includes kernel compilation and graph capture
             if bar is not None:
-                bar.update(chunk)
+                bar.update(done - bar.n)
                 bar.set_postfix_str(f"t={sim.time:.4g} s")
             if stop_early and scene.finished(sim):
                 break
-    finally:
+    finally:  # also on errors and Ctrl-C: the stage keeps every frame recorded so far
         if bar is not None:
             bar.close()
+        if recorder is not None:
+            recorder.close()
     wp.synchronize_device(dev)
     run_s = time.perf_counter() - t1
     metrics = {
@@ -150,8 +174,12 @@ def run_scene(scene: Scene, options: argparse.Namespace, *, device=None, steps: 
         "build_time_s": build_s,
         "first_chunk_s": first_chunk_s,
         "steps_per_s": done / run_s if run_s > 0 else None,
+        "steps_run": done,
         "platform": _platform(dev),
     }
+    if recorder is not None:
+        metrics["usd"] = {"path": os.path.abspath(usd_path), "frames": recorder.frames_written,
+                          "every_steps": recorder.every_steps, "frames_per_chunk": recorder.frames_per_chunk}
     metrics.update(scene.finish(sim))
     if json_path:
         write_json(json_path, metrics)

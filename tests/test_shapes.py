@@ -62,7 +62,8 @@ def test_subdivision_approaches_smooth_sphere_and_ellipsoid():
 
 def test_user_mesh_is_moved_to_its_principal_frame():
     rng = np.random.default_rng(3)
-    hull = trimesh.convex.convex_hull(rng.normal(size=(40, 3)) * [3.0, 1.5, 0.7])
+    hull = trimesh.creation.icosphere(subdivisions=2)  # a lumpy, non-convex, asymmetric rock
+    hull.vertices *= (1.0 + 0.3 * rng.random(len(hull.vertices)))[:, None] * [3.0, 1.5, 0.7]
     rot = trimesh.transformations.random_rotation_matrix(rng.random(3))
     hull.apply_transform(rot)
     hull.apply_translation([5.0, -2.0, 1.0])
