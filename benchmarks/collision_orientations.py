@@ -14,7 +14,8 @@ import os
 import numpy as np
 
 from sdfdem.devices import quiet_warp
-from sdfdem.scene import option_defaults, run_scene, write_json
+from sdfdem.runner import run_scene
+from sdfdem.scene import option_defaults, write_json
 from sdfdem.scenes import get_scene
 
 

@@ -168,6 +168,14 @@ class CollisionScene(Scene):
             "series": self._series,
         }
 
+    def state_dict(self):
+        initial = {k: np.asarray(v).tolist() for k, v in self._initial.items()}
+        return {"series": self._series, "initial": initial}, {}
+
+    def load_state_dict(self, state, arrays):
+        self._series = {k: list(v) for k, v in state["series"].items()}
+        self._initial = {k: np.asarray(v) if isinstance(v, list) else v for k, v in state["initial"].items()}
+
     def plot(self, metrics, path):
         from sdfdem.plotting import plot_collision_energy
 

@@ -227,6 +227,23 @@ class HopperScene(Scene):
             "_arrays": arrays,
         }
 
+    def state_dict(self):
+        arrays = {}
+        times = {}
+        for label, (t, pos, quat) in self._snapshots.items():
+            times[label] = t
+            arrays[f"snap_{label}_positions"] = pos
+            arrays[f"snap_{label}_orientations"] = quat
+        return {"series": self._series, "door_time": self._door_time, "snapshot_times": self._snapshot_times,
+                "snapshots": times}, arrays
+
+    def load_state_dict(self, state, arrays):
+        self._series = {k: list(v) for k, v in state["series"].items()}
+        self._door_time = state["door_time"]
+        self._snapshot_times = list(state["snapshot_times"])
+        self._snapshots = {label: (t, arrays[f"snap_{label}_positions"], arrays[f"snap_{label}_orientations"])
+                           for label, t in state["snapshots"].items()}
+
     def plot(self, metrics, path):
         from sdfdem.plotting import plot_hopper
 

@@ -24,6 +24,14 @@ def _run_parser(scene) -> argparse.ArgumentParser:
     usd_every.add_argument("--usd-interval", type=float, default=None, metavar="T",
                            help="a USD frame every T simulated seconds (default: the scene's sample interval)")
     common.add_argument("--usd-velocities", action="store_true", help="also write velocities to USD")
+    common.add_argument("--checkpoint", default=None, metavar="PATH", help="write checkpoints to PATH (.npz)")
+    common.add_argument("--checkpoint-every", type=int, default=None, metavar="N", help="a checkpoint every N steps")
+    common.add_argument("--checkpoint-interval", type=float, default=None, metavar="S",
+                        help="a checkpoint every S seconds of wall time")
+    common.add_argument("--resume", default=None, metavar="CHECKPOINT",
+                        help="continue the run saved in CHECKPOINT (its scene options, length and USD stage)")
+    common.add_argument("--deterministic", action="store_true",
+                        help="bit-identical CUDA runs (Warp deterministic atomics; the CPU always is)")
     scene.add_arguments(parser.add_argument_group(f"scene {scene.name}"))
     return parser
 
@@ -77,17 +85,24 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         scene = get_scene(args.scene)
         options = _run_parser(scene).parse_args(argv[2:])
-        from .scene import run_scene
+        from .runner import run_scene
 
         run_opts = {k: getattr(options, k) for k in ("device", "steps", "time", "json", "png", "quiet", "usd",
-                                                      "usd_every", "usd_interval", "usd_velocities")}
+                                                      "usd_every", "usd_interval", "usd_velocities", "checkpoint",
+                                                      "checkpoint_every", "checkpoint_interval", "resume",
+                                                      "deterministic")}
         for k in run_opts:
             delattr(options, k)
+        if run_opts["resume"]:
+            options = None  # the checkpoint's
         metrics = run_scene(scene, options, device=run_opts["device"], steps=run_opts["steps"],
                             sim_time=run_opts["time"], json_path=run_opts["json"], png_path=run_opts["png"],
                             progress=False if run_opts["quiet"] else None, usd_path=run_opts["usd"],
                             usd_every_steps=run_opts["usd_every"], usd_every_time=run_opts["usd_interval"],
-                            usd_velocities=run_opts["usd_velocities"])
+                            usd_velocities=run_opts["usd_velocities"], checkpoint_path=run_opts["checkpoint"],
+                            checkpoint_every_steps=run_opts["checkpoint_every"],
+                            checkpoint_every_seconds=run_opts["checkpoint_interval"], resume=run_opts["resume"],
+                            deterministic=run_opts["deterministic"])
         print(_summary_line(metrics))
         return 0
     except SdfdemError as exc:

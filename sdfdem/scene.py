@@ -1,9 +1,8 @@
-"""Scenes and the runner that the CLI and Python scripts share.
+"""Scenes: the base class, their options, and the JSON/NPZ files runs are written to.
 
-A scene (a module in ``scenes/``, registered in ``sdfdem.scenes.SCENES``) subclasses :class:`Scene`:
-it declares its options, builds a :class:`~sdfdem.Simulator`, samples its own metrics while the
-run goes, and returns them at the end. :func:`run_scene` drives it: steps in chunks between
-samples, shows a progress bar on a terminal, times the run, writes the JSON and the pictures.
+A scene (a module in ``scenes/``, registered in ``sdfdem.scenes``) subclasses :class:`Scene`: it
+declares its options, builds a :class:`~sdfdem.Simulator`, samples its own metrics while the run
+goes, and returns them at the end. :func:`sdfdem.runner.run_scene` drives it.
 """
 
 from __future__ import annotations
@@ -12,14 +11,9 @@ import argparse
 import json
 import math
 import os
-import sys
-import time
-import warnings
 
 import numpy as np
-import warp as wp
 
-from .devices import resolve_device
 from .errors import InputError
 
 
@@ -62,6 +56,13 @@ class Scene:
     def plot(self, metrics: dict, path: str) -> None:
         """Write the scene's PNG(s) from ``metrics`` to ``path``."""
 
+    def state_dict(self) -> tuple[dict, dict]:
+        """The scene's own host-side state for a checkpoint: (JSON-able dict, dict of arrays)."""
+        return {}, {}
+
+    def load_state_dict(self, state: dict, arrays: dict) -> None:
+        """Restore what :meth:`state_dict` returned (after :meth:`build`, before stepping on)."""
+
 
 def option_defaults(scene: Scene, **overrides) -> argparse.Namespace:
     """The scene's options with their defaults, overridden by keyword arguments."""
@@ -73,122 +74,6 @@ def option_defaults(scene: Scene, **overrides) -> argparse.Namespace:
             raise InputError(f"scene {scene.name!r} has no option {key!r}; it has {sorted(vars(options))}")
         setattr(options, key, value)
     return options
-
-
-def _progress_bar(total_steps: int, dt: float, enabled: bool):
-    if not enabled:
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:  # progress is a convenience; run without it
-        return None
-    return tqdm(total=total_steps, unit="step", unit_scale=True, dynamic_ncols=True, file=sys.stderr,
-                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} steps [{elapsed}<{remaining}, {rate_fmt}] {postfix}")
-
-
-def run_scene(scene: Scene, options: argparse.Namespace, *, device=None, steps: int | None = None,
-              sim_time: float | None = None, json_path: str | None = None, png_path: str | None = None,
-              progress: bool | None = None, usd_path: str | None = None, usd_every_steps: int | None = None,
-              usd_every_time: float | None = None, usd_velocities: bool = False) -> dict:
-    """Build and run ``scene``; return its metrics (also written to ``json_path``).
-
-    Args:
-        scene: the scene object.
-        options: the scene's options (see :func:`option_defaults`).
-        device: Warp device name; None picks the first GPU if any, else the CPU.
-        steps / sim_time: run length in steps or simulated seconds (default: the scene's).
-        json_path: where to write the metrics as JSON.
-        png_path: where to write the scene's picture(s).
-        progress: show a progress bar (default: when stderr is a terminal).
-        usd_path: stream the run to this USD stage (see :mod:`sdfdem.usd_output`), one frame every
-            ``usd_every_steps`` steps or ``usd_every_time`` seconds (default: the scene's sample
-            interval); ``usd_velocities`` adds velocities and angular velocities.
-    """
-    dev = resolve_device(device)
-    t0 = time.perf_counter()
-    sim = scene.build(options, dev)
-    wp.synchronize_device(dev)
-    build_s = time.perf_counter() - t0
-    if steps is not None and sim_time is not None:
-        raise InputError("give either steps or time, not both")
-    if sim_time is not None:
-        if not math.isfinite(sim_time) or sim_time <= 0.0:
-            raise InputError(f"time must be a positive number of seconds, got {sim_time!r}")
-        steps = int(math.ceil(sim_time / sim.dt - 1e-9))
-    stop_early = steps is None
-    if steps is None:
-        steps = scene.default_steps(options, sim)
-    if int(steps) < 1:
-        raise InputError(f"steps must be >= 1, got {steps!r}")
-    steps = int(steps)
-    interval = max(1, int(scene.sample_interval(options, sim)))
-    recorder = None
-    if usd_path:
-        from .usd_output import UsdRecorder
-
-        if usd_every_steps is None and usd_every_time is None:
-            usd_every_steps = interval
-        recorder = UsdRecorder(usd_path, sim, every_steps=usd_every_steps, every_time=usd_every_time,
-                               velocities=usd_velocities)
-    bar = _progress_bar(steps, sim.dt, sys.stderr.isatty() if progress is None else progress)
-    scene.sample(sim)
-    t1 = time.perf_counter()
-    first_chunk_s = None
-    done = 0
-    next_sample = interval
-    try:
-        if recorder is not None:
-            recorder.record()
-        while done < steps:
-            chunk = min(next_sample - done, steps - done)
-            if recorder is not None:
-                chunk = min(chunk, recorder.steps_to_next())
-            scene.before_chunk(sim)
-            sim.step(chunk)
-            done += chunk
-            if recorder is not None and recorder.due():
-                recorder.record()
-            if done < next_sample and done < steps:
-                continue
-            next_sample += interval
-            scene.sample(sim)
-            if first_chunk_s is None:
-                first_chunk_s = time.perf_counter() - t1  # includes kernel compilation and graph capture
-            if bar is not None:
-                bar.update(done - bar.n)
-                bar.set_postfix_str(f"t={sim.time:.4g} s")
-            if stop_early and scene.finished(sim):
-                break
-    finally:  # also on errors and Ctrl-C: the stage keeps every frame recorded so far
-        if bar is not None:
-            bar.close()
-        if recorder is not None:
-            recorder.close()
-    wp.synchronize_device(dev)
-    run_s = time.perf_counter() - t1
-    metrics = {
-        "scene": scene.name,
-        "options": {k: v for k, v in vars(options).items()},
-        **sim.summary(),
-        "wall_time_s": run_s,
-        "build_time_s": build_s,
-        "first_chunk_s": first_chunk_s,
-        "steps_per_s": done / run_s if run_s > 0 else None,
-        "steps_run": done,
-        "platform": _platform(dev),
-    }
-    if recorder is not None:
-        metrics["usd"] = {"path": os.path.abspath(usd_path), "frames": recorder.frames_written,
-                          "every_steps": recorder.every_steps, "frames_per_chunk": recorder.frames_per_chunk}
-    metrics.update(scene.finish(sim))
-    if json_path:
-        write_json(json_path, metrics)
-    if png_path:
-        try:
-            scene.plot(metrics, png_path)
-        except ImportError as exc:
-            warnings.warn(f"no picture written ({exc}); install matplotlib: pip install matplotlib", stacklevel=2)
-    return metrics
 
 
 def _platform(dev) -> dict:

@@ -307,6 +307,65 @@ class UsdRecorder:
         self._stage.SetEndTimeCode(self._last_tc)
         self._stage.GetRootLayer().Save()
 
+    def flush(self) -> None:
+        """Write the frames held in memory as a (possibly short) chunk now."""
+        self._flush_chunk()
+
+    def state_dict(self) -> dict:
+        """The output cursor, for a checkpoint (call :meth:`flush` first)."""
+        return {"path": self.path, "every_steps": self.every_steps, "velocities": self.velocities,
+                "frames_per_chunk": self.frames_per_chunk, "frames_written": self.frames_written,
+                "chunks": list(self._chunks), "chunk_starts": list(self._chunk_starts),
+                "last_tc": getattr(self, "_last_tc", None),
+                "wall_state": None if self._wall_state is None else self._wall_state.astype(int).tolist()}
+
+    @classmethod
+    def resume(cls, sim, state: dict) -> UsdRecorder:
+        """Continue writing the stage of a checkpointed run where its cursor stopped.
+
+        Chunks written after the checkpoint (by the run that died) are deleted and the wall
+        visibility samples after it dropped, so the resumed stage holds each frame once.
+        """
+        Gf, Sdf, Usd, UsdGeom, Vt = _pxr()
+        self = cls.__new__(cls)
+        self.sim = sim
+        self.every_steps = int(state["every_steps"])
+        self.interval = self.every_steps * sim.dt
+        self.velocities = bool(state["velocities"])
+        self.path = state["path"]
+        self.clip_dir = self.path + ".clips"
+        self.frames_per_chunk = int(state["frames_per_chunk"])
+        self.frames_written = int(state["frames_written"])
+        self._chunk = None
+        self._chunks = list(state["chunks"])
+        self._chunk_starts = list(state["chunk_starts"])
+        self._closed = False
+        self._use_orientationsf = hasattr(UsdGeom.PointInstancer, "CreateOrientationsfAttr")
+        self._proto_indices = sim.model.particle_shape.numpy().astype(np.int32)
+        self._ids = np.arange(sim.model.particle_count, dtype=np.int64)
+        self._wall_state = None if state["wall_state"] is None else np.asarray(state["wall_state"], dtype=bool)
+        if state["last_tc"] is not None:
+            self._last_tc = float(state["last_tc"])
+        if not os.path.isfile(self.path):
+            raise InputError(f"the USD stage {self.path!r} of the checkpointed run is gone; resume without USD "
+                             "or restore the stage")
+        for name in os.listdir(self.clip_dir):
+            if name.startswith("chunk_") and name not in self._chunks:
+                os.remove(os.path.join(self.clip_dir, name))
+        layer = Sdf.Layer.FindOrOpen(self.path)
+        layer.Reload(force=True)
+        self._stage = Usd.Stage.Open(layer)
+        last = getattr(self, "_last_tc", -1.0)
+        walls = self._stage.GetPrimAtPath("/World/Walls")
+        for prim in (walls.GetChildren() if walls else []):
+            vis = UsdGeom.Imageable(prim).GetVisibilityAttr()
+            for t in vis.GetTimeSamples():
+                if t > last:
+                    vis.ClearAtTime(t)
+        if self._chunks:
+            self._update_clips()
+        return self
+
     def close(self) -> None:
         """Write the last, partial chunk and save the stage (safe to call more than once)."""
         if self._closed:

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from sdfdem.scene import option_defaults, run_scene
+from sdfdem.runner import run_scene
+from sdfdem.scene import option_defaults
 from sdfdem.scenes import get_scene
 
 

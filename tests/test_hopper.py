@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from sdfdem.analysis import hopper_piles, resting_mask, world_vertices
-from sdfdem.scene import option_defaults, run_scene
+from sdfdem.runner import run_scene
+from sdfdem.scene import option_defaults
 from sdfdem.scenes import get_scene
 from sdfdem.shapes import Shape
 

@@ -8,7 +8,8 @@ import pytest
 from pxr import Usd, UsdGeom
 
 from sdfdem import Material, SceneBuilder, Shape
-from sdfdem.scene import option_defaults, run_scene
+from sdfdem.runner import run_scene
+from sdfdem.scene import option_defaults
 from sdfdem.scenes import get_scene
 from sdfdem.usd_output import UsdRecorder, usd_info
 

@@ -1,0 +1,149 @@
+"""Checkpoints: everything a resumed run needs, written atomically, refused when broken or foreign.
+
+A checkpoint is one NumPy ``.npz`` file holding
+
+- ``meta``: JSON with the format version, the sdfdem version, the step count, the time step, the
+  scene's name and options, the scene's own host-side state (time series, gate times, ...) and
+  the USD output cursor when a stage is being written;
+- ``signature``: a SHA-256 of the model (shapes, materials, particles, walls, features, dt), so
+  that a checkpoint of another scene is refused;
+- the state arrays (float64 centres and orientations, float32 velocities, momenta, forces,
+  torques), the walls' active flags and the diagnostics (largest depth, elastic energy);
+- ``arrays/...``: arrays of the scene's own state (e.g. snapshots);
+- ``payload_sha256``: a SHA-256 of all of the above, checked on load (a truncated or altered file
+  is refused with a clear error).
+
+Writing goes to a temporary file in the same folder, which then replaces the checkpoint; the one
+it replaces is kept as ``<path>.prev``, so a checkpoint that turns out bad never costs the previous
+good one. The CPU is deterministic, so a resumed CPU run is bit-identical to an uninterrupted one;
+on CUDA that needs ``--deterministic`` (Warp's deterministic atomics).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import zipfile
+
+import numpy as np
+
+from .errors import SdfdemError
+
+FORMAT_VERSION = 1
+
+_STATE_FIELDS = ("position", "orientation", "velocity", "angular_momentum", "angular_velocity", "force", "torque")
+
+
+class CheckpointError(SdfdemError, ValueError):
+    """A checkpoint that cannot be used: unreadable, truncated, of another version or scene."""
+
+
+def model_signature(sim) -> str:
+    """SHA-256 of everything that defines the scene being simulated (not its state)."""
+    m = sim.model
+    h = hashlib.sha256()
+    for arr in (m.particle_shape, m.particle_material, m.particle_mass, m.particle_inertia, m.particle_radius,
+                m.wall_kind, m.wall_position, m.wall_normal, m.wall_orientation, m.wall_half_extent, m.wall_material,
+                m.material_pair_e_star, m.material_pair_damping, m.material_pair_friction, m.node_position,
+                m.shape_sdf_dims, m.shape_sdf_dx):
+        h.update(np.ascontiguousarray(arr.numpy()).tobytes())
+    for shape in m.shapes:
+        h.update(np.ascontiguousarray(shape.vertices).tobytes())
+        h.update(np.ascontiguousarray(shape.faces).tobytes())
+    h.update(json.dumps({"features": m.features.as_dict(), "dt": sim.dt, "gravity": list(map(float, m.gravity)),
+                         "friction_speed": m.friction_speed}, sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def _payload_digest(entries: dict) -> str:
+    h = hashlib.sha256()
+    for key in sorted(entries):
+        h.update(key.encode())
+        h.update(np.ascontiguousarray(entries[key]).tobytes())
+    return h.hexdigest()
+
+
+def save_checkpoint(path: str, sim, *, meta: dict | None = None, arrays: dict | None = None) -> str:
+    """Write ``sim``'s state (and the caller's ``meta`` / ``arrays``) to ``path`` atomically."""
+    from . import __version__
+
+    entries = {f"state/{name}": getattr(sim.state, name).numpy() for name in _STATE_FIELDS}
+    entries["wall_active"] = sim.model.wall_active.numpy()
+    entries["max_depth"] = sim.contacts.max_depth.numpy()
+    entries["elastic_energy"] = sim.contacts.elastic_energy.numpy()
+    entries["wall_reaction"] = sim.contacts.wall_reaction.numpy()
+    for key, value in (arrays or {}).items():
+        entries[f"arrays/{key}"] = np.asarray(value)
+    head = {"format_version": FORMAT_VERSION, "sdfdem_version": __version__, "step_count": sim.step_count,
+            "dt": sim.dt, "particle_count": sim.model.particle_count, **(meta or {})}
+    entries["meta"] = np.frombuffer(json.dumps(head).encode(), dtype=np.uint8)
+    entries["signature"] = np.frombuffer(model_signature(sim).encode(), dtype=np.uint8)
+    entries["payload_sha256"] = np.frombuffer(_payload_digest(entries).encode(), dtype=np.uint8)
+    folder = os.path.dirname(os.path.abspath(path)) or "."
+    os.makedirs(folder, exist_ok=True)
+    tmp = os.path.join(folder, f".{os.path.basename(path)}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, **entries)
+        f.flush()
+        os.fsync(f.fileno())
+    if os.path.exists(path):
+        os.replace(path, path + ".prev")
+    os.replace(tmp, path)
+    return path
+
+
+def read_checkpoint(path: str) -> dict:
+    """Load and verify a checkpoint; returns {"meta", "signature", "state", "arrays", ...}."""
+    if not os.path.isfile(path):
+        raise CheckpointError(f"checkpoint {path!r} does not exist")
+    prev = path + ".prev"
+    hint = f"; the previous checkpoint {prev!r} may still be good" if os.path.isfile(prev) else ""
+    try:
+        with open(path, "rb") as f:
+            blob = f.read()
+        with np.load(io.BytesIO(blob), allow_pickle=False) as data:
+            entries = {k: data[k] for k in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise CheckpointError(f"checkpoint {path!r} is unreadable or truncated ({exc}){hint}") from exc
+    for key in ("meta", "signature", "payload_sha256"):
+        if key not in entries:
+            raise CheckpointError(f"checkpoint {path!r} lacks its {key!r} entry: not an sdfdem checkpoint{hint}")
+    stored = bytes(entries.pop("payload_sha256")).decode()
+    if _payload_digest(entries) != stored:
+        raise CheckpointError(f"checkpoint {path!r} is corrupt: its contents do not match their checksum{hint}")
+    meta = json.loads(bytes(entries["meta"]).decode())
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(
+            f"checkpoint {path!r} has format version {meta.get('format_version')!r}; this sdfdem reads version "
+            f"{FORMAT_VERSION} (written by sdfdem {meta.get('sdfdem_version')!r}); resume it with that version"
+        )
+    return {
+        "meta": meta,
+        "signature": bytes(entries["signature"]).decode(),
+        "state": {name: entries[f"state/{name}"] for name in _STATE_FIELDS},
+        "wall_active": entries["wall_active"],
+        "max_depth": entries["max_depth"],
+        "elastic_energy": entries["elastic_energy"],
+        "wall_reaction": entries["wall_reaction"],
+        "arrays": {k[len("arrays/"):]: v for k, v in entries.items() if k.startswith("arrays/")},
+        "path": os.path.abspath(path),
+    }
+
+
+def restore_checkpoint(sim, checkpoint: dict) -> None:
+    """Put a checkpoint's state into ``sim`` (built from the same scene), refusing another scene's."""
+    if checkpoint["signature"] != model_signature(sim):
+        raise CheckpointError(
+            f"checkpoint {checkpoint['path']!r} belongs to another scene (shapes, particles, materials, walls, "
+            "features or dt differ); resume with the options the checkpoint was written with"
+        )
+    for name in _STATE_FIELDS:
+        getattr(sim.state, name).assign(checkpoint["state"][name])
+    sim.model.wall_active.assign(checkpoint["wall_active"])
+    sim.contacts.max_depth.assign(checkpoint["max_depth"])
+    sim.contacts.elastic_energy.assign(checkpoint["elastic_energy"])
+    sim.contacts.wall_reaction.assign(checkpoint["wall_reaction"])
+    sim.step_count = int(checkpoint["meta"]["step_count"])
+    sim._save_checkpoint()  # the overflow roll-back point

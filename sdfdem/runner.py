@@ -1,0 +1,214 @@
+"""The runner the CLI and Python scripts share: build (or resume) a scene, step it, write results.
+
+:func:`run_scene` steps in chunks whose ends fall on every event of the run: a scene sample (host
+reads of the scene's metrics), a USD frame, a checkpoint. Nothing is copied to the host between
+events. On errors and Ctrl-C the USD stage is closed (it keeps every frame recorded so far).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+import warnings
+
+import warp as wp
+
+from .checkpoint import CheckpointError, read_checkpoint, restore_checkpoint, save_checkpoint
+from .devices import resolve_device
+from .errors import InputError
+from .scene import Scene, _platform, write_json
+
+
+def _progress_bar(total_steps: int, initial: int, enabled: bool):
+    if not enabled:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # progress is a convenience; run without it
+        return None
+    return tqdm(total=total_steps, initial=initial, unit="step", unit_scale=True, dynamic_ncols=True, file=sys.stderr,
+                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} steps [{elapsed}<{remaining}, {rate_fmt}] {postfix}")
+
+
+def set_deterministic(enabled: bool) -> None:
+    """Warp's run-to-run deterministic atomics (CUDA) for kernels compiled from now on."""
+    if enabled:
+        if not hasattr(wp, "DeterministicMode"):
+            raise InputError(f"deterministic mode needs warp-lang with wp.DeterministicMode (this is {wp.config.version})")
+        wp.config.deterministic = wp.DeterministicMode.RUN_TO_RUN
+
+
+def run_scene(scene: Scene, options: argparse.Namespace | None, *, device=None, steps: int | None = None,
+              sim_time: float | None = None, json_path: str | None = None, png_path: str | None = None,
+              progress: bool | None = None, usd_path: str | None = None, usd_every_steps: int | None = None,
+              usd_every_time: float | None = None, usd_velocities: bool = False, checkpoint_path: str | None = None,
+              checkpoint_every_steps: int | None = None, checkpoint_every_seconds: float | None = None,
+              resume: str | None = None, deterministic: bool = False) -> dict:
+    """Build (or resume) and run ``scene``; return its metrics (also written to ``json_path``).
+
+    Args:
+        scene: the scene object.
+        options: the scene's options (see :func:`sdfdem.scene.option_defaults`); None with ``resume``
+            (the checkpoint's options are used).
+        device: Warp device name; None picks the first GPU if any, else the CPU.
+        steps / sim_time: run length in steps or simulated seconds (default: the scene's).
+        json_path: where to write the metrics as JSON (arrays go to a .npz beside it).
+        png_path: where to write the scene's picture(s).
+        progress: show a progress bar (default: when stderr is a terminal).
+        usd_path: stream the run to this USD stage (see :mod:`sdfdem.usd_output`), one frame every
+            ``usd_every_steps`` steps or ``usd_every_time`` seconds (default: the scene's sample
+            interval); ``usd_velocities`` adds velocities and angular velocities.
+        checkpoint_path: write checkpoints here, every ``checkpoint_every_steps`` steps and/or
+            every ``checkpoint_every_seconds`` of wall time (and at the end of the run).
+        resume: continue the run saved in this checkpoint (its options, run length and USD stage).
+        deterministic: Warp's deterministic atomics (bit-identical CUDA runs; the CPU always is).
+    """
+    set_deterministic(deterministic)
+    dev = resolve_device(device)
+    ckpt = None
+    if resume:
+        ckpt = read_checkpoint(resume)
+        meta = ckpt["meta"]
+        if meta.get("scene") != scene.name:
+            raise CheckpointError(f"checkpoint {resume!r} is of scene {meta.get('scene')!r}, not {scene.name!r}")
+        options = argparse.Namespace(**meta["options"])
+        steps, stop_early = int(meta["total_steps"]), bool(meta["stop_early"])
+        if usd_path is None and meta.get("usd"):
+            usd_path = meta["usd"]["path"]
+        if checkpoint_path is None:
+            checkpoint_path = resume
+        checkpoint_every_steps = checkpoint_every_steps or meta.get("checkpoint_every_steps")
+    if options is None:
+        raise InputError("run_scene needs the scene's options (or resume=CHECKPOINT)")
+    t0 = time.perf_counter()
+    sim = scene.build(options, dev)
+    if ckpt is not None:
+        restore_checkpoint(sim, ckpt)
+        scene.load_state_dict(ckpt["meta"]["scene_state"], ckpt["arrays"])
+    wp.synchronize_device(dev)
+    build_s = time.perf_counter() - t0
+    if ckpt is None:
+        if steps is not None and sim_time is not None:
+            raise InputError("give either steps or time, not both")
+        if sim_time is not None:
+            if not math.isfinite(sim_time) or sim_time <= 0.0:
+                raise InputError(f"time must be a positive number of seconds, got {sim_time!r}")
+            steps = int(math.ceil(sim_time / sim.dt - 1e-9))
+        stop_early = steps is None
+        if steps is None:
+            steps = scene.default_steps(options, sim)
+        if int(steps) < 1:
+            raise InputError(f"steps must be >= 1, got {steps!r}")
+        steps = int(steps)
+    for label, value in (("checkpoint_every_steps", checkpoint_every_steps),):
+        if value is not None and int(value) < 1:
+            raise InputError(f"{label} must be >= 1, got {value!r}")
+    interval = max(1, int(scene.sample_interval(options, sim)))
+    recorder = None
+    if usd_path:
+        from .usd_output import UsdRecorder
+
+        if ckpt is not None and ckpt["meta"].get("usd"):
+            recorder = UsdRecorder.resume(sim, ckpt["meta"]["usd"])
+        else:
+            if usd_every_steps is None and usd_every_time is None:
+                usd_every_steps = interval
+            recorder = UsdRecorder(usd_path, sim, every_steps=usd_every_steps, every_time=usd_every_time,
+                                   velocities=usd_velocities)
+
+    written = {"step": None}
+
+    def write_checkpoint():
+        if written["step"] == sim.step_count:
+            return  # this step is saved already
+        if recorder is not None:
+            recorder.flush()  # the output cursor then sits on a chunk boundary
+        scene_state, scene_arrays = scene.state_dict()
+        meta = {"scene": scene.name, "options": vars(options), "total_steps": steps, "stop_early": stop_early,
+                "scene_state": scene_state, "checkpoint_every_steps": checkpoint_every_steps,
+                "usd": recorder.state_dict() if recorder is not None else None}
+        save_checkpoint(checkpoint_path, sim, meta=meta, arrays=scene_arrays)
+        written["step"] = sim.step_count
+
+    done = sim.step_count
+    bar = _progress_bar(steps, done, sys.stderr.isatty() if progress is None else progress)
+    if ckpt is None:
+        scene.sample(sim)
+    t1 = time.perf_counter()
+    last_checkpoint_wall = t1
+    first_chunk_s = None
+    next_sample = (done // interval + 1) * interval
+    try:
+        if recorder is not None and ckpt is None:
+            recorder.record()
+        while done < steps:
+            chunk = min(next_sample - done, steps - done)
+            if recorder is not None:
+                chunk = min(chunk, recorder.steps_to_next())
+            if checkpoint_path and checkpoint_every_steps:
+                chunk = min(chunk, checkpoint_every_steps - done % checkpoint_every_steps)
+            scene.before_chunk(sim)
+            sim.step(chunk)
+            done += chunk
+            if recorder is not None and recorder.due():
+                recorder.record()
+            stop = False
+            if done >= next_sample or done >= steps:
+                next_sample += interval
+                scene.sample(sim)
+                if first_chunk_s is None:
+                    first_chunk_s = time.perf_counter() - t1  # includes kernel compilation and graph capture
+                if bar is not None:
+                    bar.update(done - bar.n)
+                    bar.set_postfix_str(f"t={sim.time:.4g} s")
+                stop = stop_early and scene.finished(sim)
+            if checkpoint_path:
+                due = checkpoint_every_steps and done % checkpoint_every_steps == 0
+                late = checkpoint_every_seconds and time.perf_counter() - last_checkpoint_wall >= checkpoint_every_seconds
+                if due or late:
+                    write_checkpoint()
+                    last_checkpoint_wall = time.perf_counter()
+            if stop:
+                break
+    finally:  # also on errors and Ctrl-C: the stage keeps every frame recorded so far
+        if bar is not None:
+            bar.close()
+        if recorder is not None:
+            recorder.close()
+    wp.synchronize_device(dev)
+    run_s = time.perf_counter() - t1
+    if checkpoint_path:
+        write_checkpoint()
+    metrics = {
+        "scene": scene.name,
+        "options": dict(vars(options)),
+        **sim.summary(),
+        "wall_time_s": run_s,
+        "build_time_s": build_s,
+        "first_chunk_s": first_chunk_s,
+        "steps_per_s": (done - (ckpt["meta"]["step_count"] if ckpt else 0)) / run_s if run_s > 0 else None,
+        "resumed_from": ckpt["path"] if ckpt else None,
+        "deterministic": bool(deterministic),
+        "platform": _platform(dev),
+    }
+    if recorder is not None:
+        metrics["usd"] = {"path": recorder.path, "frames": recorder.frames_written,
+                          "every_steps": recorder.every_steps, "frames_per_chunk": recorder.frames_per_chunk}
+    metrics.update(scene.finish(sim))
+    arrays = metrics.setdefault("_arrays", {})
+    arrays.update({"final_positions": sim.positions(), "final_orientations": sim.orientations(),
+                   "final_velocities": sim.velocities(), "final_angular_velocities": sim.angular_velocities()})
+    if json_path:
+        write_json(json_path, metrics)
+    if png_path:
+        try:
+            scene.plot(metrics, png_path)
+        except ImportError as exc:
+            warnings.warn(f"no picture written ({exc}); install matplotlib: pip install matplotlib", stacklevel=2)
+    return metrics
+
+
+__all__ = ["run_scene", "set_deterministic"]

@@ -1,0 +1,125 @@
+"""Checkpoints: a killed run resumes to the same final state; broken or foreign checkpoints are refused."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import sdfdem.checkpoint as ck
+from sdfdem.scene import read_json
+from sdfdem.usd_output import usd_info
+
+HOPPER = ["run", "hopper", "--device", "cpu", "--quiet", "--scale", "0.15", "--particles", "60", "--duration", "0.6",
+          "--min-settle-time", "0.2", "--max-settle-time", "0.3", "--sample-every", "0.01"]
+
+
+def cli(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "sdfdem.cli", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=900)
+
+
+def test_killed_run_resumes_to_the_bit_identical_final_state(tmp_path):
+    full = cli(*HOPPER, "--json", "full.json", "--usd", "full.usda", "--usd-every", "400", cwd=tmp_path)
+    assert full.returncode == 0, full.stderr
+    # the same run, checkpointing every 1000 steps, killed with SIGKILL once it is past step 5000
+    child = subprocess.Popen([sys.executable, "-m", "sdfdem.cli", *HOPPER, "--json", "part.json", "--usd", "part.usda",
+                              "--usd-every", "400", "--checkpoint", "ck.npz", "--checkpoint-every", "1000"],
+                             cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    path = tmp_path / "ck.npz"
+    deadline = time.time() + 600
+    killed_at = None
+    while time.time() < deadline and child.poll() is None:
+        if path.exists():
+            try:
+                step = ck.read_checkpoint(str(path))["meta"]["step_count"]
+            except ck.CheckpointError:
+                step = 0
+            if step >= 5000:
+                child.send_signal(signal.SIGKILL)
+                killed_at = step
+                break
+        time.sleep(0.02)
+    child.wait(timeout=60)
+    assert killed_at is not None and killed_at < 12000, "the child must be killed mid-run"
+    assert child.returncode == -signal.SIGKILL
+    assert not (tmp_path / "part.json").exists(), "the killed run never finished"
+    resumed = cli("run", "hopper", "--device", "cpu", "--quiet", "--resume", "ck.npz", "--json", "part.json",
+                  cwd=tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    a, b = read_json(str(tmp_path / "full.json")), read_json(str(tmp_path / "part.json"))
+    assert b["resumed_from"] and b["steps"] == a["steps"] == 12000
+    for key in ("final_positions", "final_orientations", "final_velocities", "final_angular_velocities"):
+        assert np.array_equal(a["_arrays"][key], b["_arrays"][key]), key
+    assert a["retained"] == b["retained"] and a["door_open_time"] == b["door_open_time"]
+    assert a["series"] == b["series"]
+    # the USD stream continued where it stopped: the same frames as the uninterrupted run
+    ia, ib = usd_info(str(tmp_path / "full.usda")), usd_info(str(tmp_path / "part.usda"))
+    assert ia["frames"] == ib["frames"] == 31 and ia["time_codes"] == ib["time_codes"]
+    from pxr import Usd, UsdGeom
+
+    sa, sb = Usd.Stage.Open(str(tmp_path / "full.usda")), Usd.Stage.Open(str(tmp_path / "part.usda"))
+    pa = UsdGeom.PointInstancer(sa.GetPrimAtPath("/World/Particles"))
+    pb = UsdGeom.PointInstancer(sb.GetPrimAtPath("/World/Particles"))
+    for t in (0.0, 15.0, 30.0):
+        assert np.array_equal(np.array(pa.GetPositionsAttr().Get(t)), np.array(pb.GetPositionsAttr().Get(t)))
+
+
+def _small_run(tmp_path, name="ck.npz", every=50, steps=200):
+    from sdfdem.runner import run_scene
+    from sdfdem.scene import option_defaults
+    from sdfdem.scenes import get_scene
+
+    scene = get_scene("collision")
+    return run_scene(scene, option_defaults(scene), device="cpu", steps=steps, progress=False,
+                     checkpoint_path=str(tmp_path / name), checkpoint_every_steps=every)
+
+
+def test_truncated_checkpoint_is_refused_and_the_previous_one_kept(tmp_path):
+    _small_run(tmp_path)
+    path = tmp_path / "ck.npz"
+    prev = tmp_path / "ck.npz.prev"
+    assert path.exists() and prev.exists()
+    good_prev = ck.read_checkpoint(str(prev))["meta"]["step_count"]
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(ck.CheckpointError, match=r"unreadable or truncated.*ck\.npz\.prev"):
+        ck.read_checkpoint(str(path))
+    assert ck.read_checkpoint(str(prev))["meta"]["step_count"] == good_prev == 150
+    # a flipped byte inside an array is caught (by the zip CRC, or else by the payload checksum)
+    shutil.copy(prev, path)
+    raw = bytearray(path.read_bytes())
+    probe = ck.read_checkpoint(str(path))
+    marker = probe["state"]["velocity"].tobytes()[:16]
+    at = bytes(raw).find(marker)
+    assert at > 0
+    raw[at] ^= 0xFF
+    path.write_bytes(bytes(raw))
+    with pytest.raises(ck.CheckpointError, match="corrupt|Bad CRC"):
+        ck.read_checkpoint(str(path))
+
+
+def test_checkpoint_of_another_version_or_scene_is_refused(tmp_path, monkeypatch):
+    _small_run(tmp_path)
+    monkeypatch.setattr(ck, "FORMAT_VERSION", 99)
+    with pytest.raises(ck.CheckpointError, match="format version 1; this sdfdem reads version 99"):
+        ck.read_checkpoint(str(tmp_path / "ck.npz"))
+    monkeypatch.undo()
+    out = cli("run", "hopper", "--device", "cpu", "--quiet", "--resume", "ck.npz", cwd=tmp_path)
+    assert out.returncode == 2 and "is of scene 'collision', not 'hopper'" in out.stderr
+    # same scene name, other options (another shape): the model signature differs
+    meta = ck.read_checkpoint(str(tmp_path / "ck.npz"))
+    from sdfdem.scene import option_defaults
+    from sdfdem.scenes import get_scene
+
+    scene = get_scene("collision")
+    other = scene.build(option_defaults(scene, shape="icosahedron"), "cpu")
+    with pytest.raises(ck.CheckpointError, match="belongs to another scene"):
+        ck.restore_checkpoint(other, meta)
+    assert json.loads(json.dumps(meta["meta"]))["step_count"] == 200
+    assert os.path.exists(tmp_path / "ck.npz")
