@@ -35,7 +35,8 @@ def make_shape(kind: str, *, size: float = 0.007, cells_across: int = 48) -> Sha
     raise ValueError(f"unknown shape kind {kind!r}; use sphere, ellipsoid or rock")
 
 
-def granular_pack(n: int, kind: str = "sphere", *, size: float = 0.007, spacing: float = 1.05, seed: int = 0,
+def granular_pack(n: int, kind: str = "sphere", *, size: float = 0.007, spacing: float = 1.05, jitter: float = 0.02,
+                  seed: int = 0,
                   gravity: bool = True, walls: bool = True, friction: bool = True, damping: bool = True,
                   gas: bool = False, cells_across: int = 48) -> SceneBuilder:
     """A builder with ``n`` particles on a jittered cubic lattice in a box (see module doc)."""
@@ -52,7 +53,7 @@ def granular_pack(n: int, kind: str = "sphere", *, size: float = 0.007, spacing:
     nx = ny = side
     nz = int(math.ceil(n / (nx * ny)))
     ii = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"), -1).reshape(-1, 3)[:n]
-    pos = (ii + 0.5) * d + rng.uniform(-0.02, 0.02, size=(n, 3)) * d
+    pos = (ii + 0.5) * d + rng.uniform(-jitter, jitter, size=(n, 3)) * d
     b = SceneBuilder(gravity=(0.0, 0.0, -9.81) if gravity else (0.0, 0.0, 0.0))
     b.add_particles(shape, material, pos, orientations=random_quaternion(rng, n),
                     velocities=rng.normal(scale=0.05, size=(n, 3)))

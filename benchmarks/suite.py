@@ -1,0 +1,259 @@
+"""The benchmark suite: fixed workloads timed on each device, written as JSON, markdown and PNG.
+
+    python -m benchmarks run [--device cpu|cuda|all] [--quick] [--out benchmarks/results/suite]
+
+For every workload and size: the build, the first step (kernel compilation and graph capture) and
+steady-state steps are timed apart, with device synchronisation; a second, eager pass times each
+stage of the step (broad phase, narrow phase, walls, reduction, integration) with a
+synchronisation after every launch. A workload that produces no candidate pairs is refused.
+Results are stamped with the device name, core count, Warp version, commit and date.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import subprocess
+import time
+
+import numpy as np
+import warp as wp
+
+from sdfdem.devices import quiet_warp, resolve_device
+from sdfdem.scene import _platform, write_json
+
+from .workloads import granular_pack
+
+STAGES = {"hash_grid_build": "broad phase", "find_pairs_kernel": "broad phase", "narrow_phase": "narrow phase",
+          "wall_contacts": "walls", "pair_reduce": "reduction", "integrate_begin": "integration",
+          "integrate_end": "integration"}
+
+SIZES = {
+    ("cpu", True): [100, 300],
+    ("cpu", False): [100, 1000, 10000],
+    ("cuda", True): [1000, 10000],
+    ("cuda", False): [1000, 10000, 100000, 1000000],
+}
+
+
+def _rss_mib() -> float:
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float("nan")
+
+
+def _device_used_mib(dev) -> float | None:
+    if not dev.is_cuda:
+        return None
+    return (dev.total_memory - dev.free_memory) / 2**20
+
+
+def _commit() -> str | None:
+    try:
+        here = os.path.dirname(os.path.abspath(__file__))
+        return subprocess.run(["git", "-C", here, "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              timeout=10).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def measure(builder_fn, device, *, dt=5e-5, settle=400, min_steps=20, target_s=2.0, require_pairs=True,
+            profile_steps=5) -> dict:
+    """Time one workload: build, first step, steady state, per-stage profile, memory."""
+    dev = resolve_device(device)
+    mem0 = _device_used_mib(dev)
+    t0 = time.perf_counter()
+    builder = builder_fn()
+    sim = builder.build(dev, dt=dt)
+    wp.synchronize_device(dev)
+    build_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sim.step(2)  # first step eagerly (compiles), second captured
+    wp.synchronize_device(dev)
+    first_s = time.perf_counter() - t0
+    sim.step(settle)
+    wp.synchronize_device(dev)
+    pairs = sim.pair_count()
+    if require_pairs and pairs == 0:
+        raise RuntimeError("workload produced no candidate pairs: nothing of the contact pipeline was measured")
+    # steady state: probe the rate, then run about target_s
+    t0 = time.perf_counter()
+    sim.step(min_steps)
+    wp.synchronize_device(dev)
+    probe = (time.perf_counter() - t0) / min_steps
+    steps = int(max(min_steps, min(200000, target_s / max(probe, 1e-7))))
+    t0 = time.perf_counter()
+    sim.step(steps)
+    wp.synchronize_device(dev)
+    step_s = (time.perf_counter() - t0) / steps
+    contacts = sim.contact_count()
+    stages = profile_stages(sim, profile_steps)
+    n = sim.model.particle_count
+    return {
+        "particles": n, "dt": dt, "steps_timed": steps, "build_s": build_s, "first_steps_s": first_s,
+        "step_s": step_s, "steps_per_s": 1.0 / step_s, "particle_steps_per_s": n / step_s,
+        "pairs": pairs, "contacts": contacts, "contacts_per_particle": contacts / n,
+        "node_tests_per_s": 2 * pairs * sim.model.max_nodes / step_s,
+        "stage_s": stages, "device_mem_mib": None if mem0 is None else _device_used_mib(dev) - mem0,
+        "host_rss_mib": _rss_mib(), "features": sim.model.features.as_dict(),
+    }
+
+
+def profile_stages(sim, steps: int) -> dict:
+    """Seconds per step spent in each stage, from eager launches synchronised one by one."""
+    totals: dict[str, float] = {}
+    real_launch = sim._launch
+    real_build = sim._grid.build
+    dev = sim.device
+
+    def timed_launch(kernel, dim, inputs, outputs=()):
+        wp.synchronize_device(dev)
+        t = time.perf_counter()
+        real_launch(kernel, dim, inputs, outputs)
+        wp.synchronize_device(dev)
+        name = STAGES.get(kernel.key.split("__")[-1], kernel.key)
+        totals[name] = totals.get(name, 0.0) + time.perf_counter() - t
+
+    def timed_build(points, radius):
+        wp.synchronize_device(dev)
+        t = time.perf_counter()
+        real_build(points, radius)
+        wp.synchronize_device(dev)
+        totals["broad phase"] = totals.get("broad phase", 0.0) + time.perf_counter() - t
+
+    graph, sim.use_graph = sim.use_graph, False
+    sim._launch, sim._grid.build = timed_launch, timed_build
+    try:
+        sim.step(steps)
+    finally:
+        sim.use_graph = graph
+        del sim._launch  # back to the class's method
+        sim._grid.build = real_build
+    return {k: v / steps for k, v in totals.items()}
+
+
+def _fit_slope(ns, ts):
+    if len(ns) < 2:
+        return None
+    return float(np.polyfit(np.log(ns), np.log(ts), 1)[0])
+
+
+def run_device(device: str, quick: bool, out: str) -> dict:
+    dev = resolve_device(device)
+    kind = "cpu" if dev.is_cpu else "cuda"
+    sizes = SIZES[(kind, quick)]
+    result = {"device": dev.alias, "device_name": dev.name, "platform": _platform(dev), "warp": wp.config.version,
+              "commit": _commit(), "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+              "quick": quick, "note": "Warp's CPU backend runs kernels on one thread" if dev.is_cpu else None,
+              "workloads": {}, "features": {}, "scaling_slopes": {}}
+    target = 0.5 if quick else 2.0
+    for kind_shape in ("sphere", "ellipsoid", "rock"):
+        rows = []
+        for n in sizes:
+            rows.append(measure(lambda: granular_pack(n, kind_shape, spacing=1.001, jitter=0.0), dev, target_s=target,
+                                settle=100 if quick else 400))
+            print(f"{dev.name} pack {kind_shape} N={n}: {rows[-1]['steps_per_s']:.1f} steps/s, "
+                  f"{rows[-1]['particle_steps_per_s']:.3g} particle-steps/s, {rows[-1]['contacts_per_particle']:.2f} "
+                  "contacts/particle", flush=True)
+        result["workloads"][f"pack_{kind_shape}"] = rows
+        result["scaling_slopes"][f"pack_{kind_shape}"] = _fit_slope([r["particles"] for r in rows],
+                                                                    [r["step_s"] for r in rows])
+    n_gas = sizes[-1]
+    result["workloads"]["gas_sphere"] = [measure(lambda: granular_pack(n_gas, "sphere", gas=True, gravity=False),
+                                                 dev, target_s=target, settle=20, require_pairs=False)]
+    # the cost of each feature: the same pack with one feature off at a time
+    n_feat = sizes[-1] if quick else sizes[min(1, len(sizes) - 1)]
+    variants = {"all on": {}, "no friction": {"friction": False}, "no damping": {"damping": False},
+                "no gravity": {"gravity": False}, "no walls": {"walls": False}}
+    for label, kw in variants.items():
+        r = measure(lambda: granular_pack(n_feat, "sphere", spacing=1.001, jitter=0.0, **kw), dev, target_s=target,
+                    settle=100, require_pairs=label != "no gravity")
+        result["features"][label] = r
+        print(f"{dev.name} features '{label}' N={n_feat}: {r['step_s'] * 1e3:.3f} ms/step", flush=True)
+    os.makedirs(out, exist_ok=True)
+    tag = f"{kind}{'_quick' if quick else ''}"
+    write_json(os.path.join(out, f"suite_{tag}.json"), result)
+    with open(os.path.join(out, f"suite_{tag}.md"), "w") as f:
+        f.write(markdown(result))
+    _plot(result, os.path.join(out, f"suite_{tag}_scaling.png"))
+    return result
+
+
+def markdown(result: dict) -> str:
+    lines = [f"## {result['device_name']} ({result['platform']['cpu']}, {result['platform']['cpu_count']} cores), "
+             f"Warp {result['warp']}, commit {result['commit']}, {result['date']}", ""]
+    if result["note"]:
+        lines += [f"_{result['note']}._", ""]
+    lines += ["| workload | N | steps/s | particle-steps/s | node tests/s | contacts/particle | first steps [s] | "
+              "narrow / broad / walls / other [% of step] |", "|---|---|---|---|---|---|---|---|"]
+    for name, rows in result["workloads"].items():
+        for r in rows:
+            st = r["stage_s"]
+            tot = sum(st.values()) or 1.0
+            split = " / ".join(f"{100 * st.get(k, 0.0) / tot:.0f}" for k in ("narrow phase", "broad phase", "walls"))
+            other = 100 * (tot - sum(st.get(k, 0.0) for k in ("narrow phase", "broad phase", "walls"))) / tot
+            lines.append(f"| {name} | {r['particles']} | {r['steps_per_s']:.1f} | {r['particle_steps_per_s']:.3g} | "
+                         f"{r['node_tests_per_s']:.3g} | {r['contacts_per_particle']:.2f} | {r['first_steps_s']:.2f} | "
+                         f"{split} / {other:.0f} |")
+    lines += ["", "Scaling of time per step with N (log-log slope): " + ", ".join(
+        f"{k} {v:.2f}" for k, v in result["scaling_slopes"].items() if v is not None), ""]
+    lines += ["| feature set | ms/step | vs all on |", "|---|---|---|"]
+    base = result["features"]["all on"]["step_s"]
+    for label, r in result["features"].items():
+        lines.append(f"| {label} | {1e3 * r['step_s']:.3f} | {r['step_s'] / base:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def _plot(result, path):
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
+    for name, rows in result["workloads"].items():
+        if len(rows) < 2:
+            continue
+        n = np.array([r["particles"] for r in rows])
+        t = np.array([r["step_s"] for r in rows])
+        slope = result["scaling_slopes"].get(name)
+        ax.loglog(n, t * 1e3, "o-", label=f"{name} (slope {slope:.2f})")
+    ax.set_xlabel("particles")
+    ax.set_ylabel("time per step [ms]")
+    ax.set_title(f"{result['device_name']}, Warp {result['warp']}", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def main(argv=None):
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m benchmarks run", description=__doc__)
+    p.add_argument("--device", default="all", help="cpu, cuda or all (the CPU and, when present, CUDA)")
+    p.add_argument("--quick", action="store_true", help="small sizes (CI smoke)")
+    p.add_argument("--out", default="benchmarks/results/suite")
+    args = p.parse_args(argv)
+    quiet_warp()
+    wp.init()
+    devices = ["cpu"] + (["cuda:0"] if wp.is_cuda_available() else []) if args.device == "all" else [args.device]
+    results = [run_device(d, args.quick, args.out) for d in devices]
+    print(json.dumps({r["device_name"]: {k: r["workloads"][k][-1]["steps_per_s"] for k in r["workloads"]}
+                      for r in results}, indent=1))
+    return results
+
+
+if __name__ == "__main__":
+    main()
+
+
+__all__ = ["main", "measure", "profile_stages", "run_device"]

@@ -1,0 +1,31 @@
+"""The benchmark suite runs in its quick form and writes well-formed results (no speed is asserted)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_quick_suite_writes_well_formed_results(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "benchmarks", "run", "--device", "cpu", "--quick", "--out",
+                          str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=1200)
+    assert out.returncode == 0, out.stderr[-3000:]
+    result = json.loads((tmp_path / "suite_cpu_quick.json").read_text())
+    assert result["device_name"] and result["warp"] and result["date"] and result["platform"]["cpu_count"] >= 1
+    for name in ("pack_sphere", "pack_ellipsoid", "pack_rock", "gas_sphere"):
+        rows = result["workloads"][name]
+        assert rows, name
+        for r in rows:
+            assert r["particles"] > 0 and r["steps_timed"] >= 20 and r["step_s"] > 0
+            assert r["steps_per_s"] > 0 and r["particle_steps_per_s"] > 0
+            assert set(r["stage_s"]) >= {"broad phase", "narrow phase", "integration"}
+            assert r["first_steps_s"] > 0 and r["build_s"] > 0
+        if name != "gas_sphere":
+            assert all(r["pairs"] > 0 for r in rows), "a pack must produce candidate pairs"
+    assert set(result["features"]) == {"all on", "no friction", "no damping", "no gravity", "no walls"}
+    assert all(v is not None for v in result["scaling_slopes"].values())
+    md = (tmp_path / "suite_cpu_quick.md").read_text()
+    assert "| pack_sphere |" in md and "feature set" in md
+    assert (tmp_path / "suite_cpu_quick_scaling.png").stat().st_size > 5000
