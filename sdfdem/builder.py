@@ -255,7 +255,7 @@ class SceneBuilder:
 
     def build(self, device=None, *, dt: float, features: Features | None = None, pair_capacity: int | None = None,
               friction_speed: float = DEFAULT_FRICTION_SPEED, use_graph: bool | None = None,
-              check_interval: int = 100):
+              check_interval: int = 100, time_step_check: str = "warn", impact_speed: float | None = None):
         """Upload the scene to ``device`` and return a ready :class:`~sdfdem.Simulator`.
 
         Args:
@@ -266,6 +266,10 @@ class SceneBuilder:
             friction_speed: regularisation speed v_eps of friction (eq. 17) [m/s].
             use_graph: capture the step as a graph and replay it (CUDA graphs; Warp CPU graphs on the CPU). Default on.
             check_interval: steps between buffer-overflow checks (each a small host read).
+            time_step_check: "warn" (default), "error" or "off": compare dt with the Rayleigh time
+                step and the Hertz contact time (:mod:`sdfdem.stability`).
+            impact_speed: largest expected impact speed [m/s] for that check; default: twice the
+                largest initial speed plus the speed of a free fall over the scene's height.
         """
         from .simulator import Simulator
 
@@ -277,6 +281,9 @@ class SceneBuilder:
         n = self.particle_count
         if n == 0:
             raise InputError("the scene has no particles; add some with add_particle/add_particles")
+        if time_step_check not in ("warn", "error", "off"):
+            raise InputError(f"time_step_check must be one of 'warn', 'error', 'off', got {time_step_check!r}")
+        self._check_start(n)
         feats = self._resolve_features(features)
         if pair_capacity is None:
             pair_capacity = max(64, DEFAULT_PAIRS_PER_PARTICLE * n)
@@ -285,9 +292,54 @@ class SceneBuilder:
         if not isinstance(check_interval, (int, np.integer)) or check_interval < 1:
             raise InputError(f"check_interval must be a positive integer number of steps, got {check_interval!r}")
         model = self._build_model(dev, feats, float(friction_speed))
+        report = None
+        if time_step_check != "off":
+            from .stability import check_time_step
+
+            mat_ids = np.asarray(self._p_material)
+            volume = np.array([self.shapes[k].volume for k in self._p_shape])
+            radius = np.array([self.shapes[k].bounding_radius for k in self._p_shape])
+            speed = self._default_impact_speed(radius) if impact_speed is None else float(impact_speed)
+            report = check_time_step(float(dt), self.materials, mat_ids, volume, radius, model.mass_host,
+                                     [w["material"] for w in self.walls], speed, strict=time_step_check == "error")
         state = self._build_state(dev, model)
         contacts = _allocate_contacts(dev, model, int(pair_capacity))
-        return Simulator(model, state, contacts, dt=float(dt), use_graph=use_graph, check_interval=int(check_interval))
+        sim = Simulator(model, state, contacts, dt=float(dt), use_graph=use_graph, check_interval=int(check_interval))
+        sim.time_step_report = report
+        return sim
+
+    def _default_impact_speed(self, radius: np.ndarray) -> float:
+        """Twice the largest initial speed, plus a free fall over the scene's height along gravity."""
+        v = np.asarray(self._p_velocity)
+        speed = 2.0 * float(np.max(np.linalg.norm(v, axis=1))) if len(v) else 0.0
+        g = float(np.linalg.norm(self.gravity))
+        if g > 0.0:
+            down = self.gravity / g
+            heights = -(np.asarray(self._p_position) @ down)
+            floor = [-(w["position"] @ down) for w in self.walls if w["kind"] == "plane"]
+            drop = float(heights.max() - min([heights.min()] + floor)) + 2.0 * float(radius.max())
+            speed += math.sqrt(2.0 * g * drop)
+        return max(speed, 1e-3)
+
+    def _check_start(self, n: int) -> None:
+        """Refuse particles that start outside a plane wall or inside a box wall."""
+        pos = np.asarray(self._p_position)
+        for w in self.walls:
+            if w["kind"] == "plane":
+                side = (pos - w["position"]) @ w["normal"]
+                bad = np.nonzero(side < 0.0)[0]
+            else:
+                from .transforms import quat_to_matrix
+
+                local = (pos - w["position"]) @ quat_to_matrix(w["orientation"])
+                bad = np.nonzero(np.all(np.abs(local) < w["half_extent"], axis=1))[0]
+            if bad.size:
+                k = int(bad[0])
+                where = "behind" if w["kind"] == "plane" else "inside"
+                raise InputError(
+                    f"particle {k} (and {bad.size - 1} more) starts with its centre {where} wall {w['name']!r} "
+                    f"(at {pos[k].tolist()}); move the particles into the domain or the wall out of the way"
+                )
 
     def _build_model(self, dev, feats: Features, friction_speed: float) -> Model:
         n = self.particle_count

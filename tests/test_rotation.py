@@ -17,7 +17,8 @@ def test_torque_free_asymmetric_body_conserves_energy_and_momentum(axis, device)
     dt = 0.01 / np.linalg.norm(omega_body)  # |omega| dt = 0.01
     b = SceneBuilder()
     b.add_particle(shape, Material(2000.0, 1e7, 0.2), position=(0, 0, 0), angular_velocity=omega_body)
-    sim = b.build(device, dt=dt, features=Features(rotation=True))
+    # no contacts here, so the contact time-step guidance does not apply
+    sim = b.build(device, dt=dt, features=Features(rotation=True), time_step_check="off")
     e0 = sim.energies()["rotational"]
     l0 = sim.angular_momenta()[0]
     energy_err, momentum_err, min_alignment = 0.0, 0.0, 1.0
