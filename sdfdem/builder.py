@@ -301,12 +301,33 @@ class SceneBuilder:
             radius = np.array([self.shapes[k].bounding_radius for k in self._p_shape])
             speed = self._default_impact_speed(radius) if impact_speed is None else float(impact_speed)
             report = check_time_step(float(dt), self.materials, mat_ids, volume, radius, model.mass_host,
-                                     [w["material"] for w in self.walls], speed, strict=time_step_check == "error")
+                                     [w["material"] for w in self.walls], speed, strict=time_step_check == "error",
+                                     band=self._contact_band())
         state = self._build_state(dev, model)
         contacts = _allocate_contacts(dev, model, int(pair_capacity))
         sim = Simulator(model, state, contacts, dt=float(dt), use_graph=use_graph, check_interval=int(check_interval))
         sim.time_step_report = report
         return sim
+
+    def suggest_time_step(self, impact_speed: float | None = None):
+        """Time-step guidance for this scene (:class:`sdfdem.stability.TimeStepReport`); ``.suggested`` is
+        the largest dt within it."""
+        from .stability import check_time_step
+
+        if not self.materials or not self._p_shape:
+            raise InputError("add materials and particles before asking for a time step")
+        radius = np.array([self.shapes[k].bounding_radius for k in self._p_shape])
+        volume = np.array([self.shapes[k].volume for k in self._p_shape])
+        density = np.array([self.materials[k].density for k in self._p_material])
+        speed = self._default_impact_speed(radius) if impact_speed is None else float(impact_speed)
+        return check_time_step(np.inf, self.materials, np.asarray(self._p_material), volume, radius, density * volume,
+                               [w["material"] for w in self.walls], speed, strict=False, quiet=True,
+                               band=self._contact_band())
+
+    def _contact_band(self) -> float:
+        from .stability import contact_band
+
+        return min(contact_band(self.shapes[k]) for k in set(self._p_shape))
 
     def _default_impact_speed(self, radius: np.ndarray) -> float:
         """Twice the largest initial speed, plus a free fall over the scene's height along gravity."""

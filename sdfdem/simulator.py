@@ -19,18 +19,30 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+import warnings
+
 from .errors import CapacityError, SimulationError
 from .features import ContactReduction, NormalForce
 from .kernels.broad_phase import find_pairs_kernel
+from .kernels.health import HEALTH_INTS, fastest_kernel, health_kernel
 from .kernels.integrate import make_integrate_kernels
 from .kernels.narrow_phase import make_narrow_phase_kernel
 from .kernels.pair_reduce import make_pair_reduce_kernel
 from .kernels.walls import make_wall_contact_kernel
 from .model import Contacts, Model, State
+from .stability import TUNNELLING_FRACTION, contact_band
 
 
 #: Surface nodes per narrow-phase work item on CUDA (see make_narrow_phase_kernel).
 NODES_PER_ITEM_CUDA = 8
+
+
+class TunnellingWarning(UserWarning):
+    """A particle moves more per step than the contact band allows (it may pass through a wall or body)."""
+
+
+#: Kinetic energy above this multiple of the scene's energy budget stops the run.
+RUNAWAY_FACTOR = 10.0
 
 
 def _grid_dim(n: int) -> int:
@@ -80,6 +92,7 @@ class Simulator:
         self._checkpoint = state.clone()
         self._checkpoint_step = 0
         self._compute_forces()  # forces of the initial configuration, for the first half kick
+        self._init_health()
         self._check("initial configuration")
         self._save_checkpoint()
 
@@ -196,11 +209,84 @@ class Simulator:
                 self._save_checkpoint()
 
     # ------------------------------------------------------------------ checks
+    def _init_health(self) -> None:
+        m, dev = self.model, self.device
+        x = self.state.position.numpy()
+        pts = [x] + [m.wall_position.numpy()[: m.wall_count]] if m.wall_count else [x]
+        lo, hi = np.min(np.vstack(pts), 0), np.max(np.vstack(pts), 0)
+        margin = max(float(np.max(hi - lo)), 20.0 * m.max_radius)
+        self.domain = (lo - margin, hi + margin)
+        """Box [m] the particles must stay in (the scene's extent, grown by its size on every side)."""
+        self._health_ints = wp.zeros(HEALTH_INTS, dtype=int, device=dev)
+        self._health_speed = wp.zeros(1, dtype=float, device=dev)
+        self._health_kinetic = wp.zeros(1, dtype=float, device=dev)
+        self._health_reset = wp.array(np.array([0, m.particle_count, 0, m.particle_count, m.particle_count],
+                                                dtype=np.int32), dtype=int, device=dev)
+        # energy budget: the kinetic energy now, a fall across the domain under gravity, and the work
+        # the initial contact forces could do over one radius (initial overlaps store energy)
+        v = self.state.velocity.numpy().astype(np.float64)
+        ke0 = 0.5 * float(np.sum(m.mass_host * np.sum(v * v, axis=1)))
+        ke0 += 0.5 * float(np.sum(self.state.angular_velocity.numpy() * self.state.angular_momentum.numpy()))
+        fall = float(np.sum(m.mass_host)) * float(np.linalg.norm(m.gravity)) * float(np.max(self.domain[1] -
+                                                                                            self.domain[0]))
+        f0 = np.linalg.norm(self.state.force.numpy().astype(np.float64), axis=1)
+        self.energy_budget = ke0 + fall + float(np.sum(f0 * m.particle_radius.numpy()))
+        # contact band: how far a node may travel in one step before it could skip a contact
+        self.contact_band = min(contact_band(shape) for shape in m.shapes)
+        self._tunnelling_warned = False
+
+    def health(self) -> dict:
+        """Check the state now (non-finite values, domain, speeds, energy); returns the figures."""
+        m = self.model
+        wp.copy(self._health_ints, self._health_reset)
+        self._health_speed.zero_()
+        self._health_kinetic.zero_()
+        lo, hi = (wp.vec3d(*map(float, b)) for b in self.domain)
+        s = self.state
+        wp.launch(health_kernel, dim=m.particle_count,
+                  inputs=[m.particle_mass, lo, hi, s.position, s.velocity, s.angular_momentum, s.angular_velocity],
+                  outputs=[self._health_ints, self._health_speed, self._health_kinetic], device=self.device)
+        wp.launch(fastest_kernel, dim=m.particle_count, inputs=[self._health_speed, s.velocity],
+                  outputs=[self._health_ints], device=self.device)
+        ints = self._health_ints.numpy()
+        return {"nonfinite": int(ints[0]), "first_nonfinite": int(ints[1]), "outside": int(ints[2]),
+                "first_outside": int(ints[3]), "fastest": int(ints[4]), "max_speed": float(self._health_speed.numpy()[0]),
+                "kinetic": float(self._health_kinetic.numpy()[0])}
+
+    def _fail(self, message: str) -> None:
+        bad_step = self.step_count
+        self.state.copy_from(self._checkpoint)
+        self.step_count = self._checkpoint_step
+        raise SimulationError(f"{message} (detected at step {bad_step}; the state was rolled back to step "
+                              f"{self.step_count}, the last one checked good)")
+
     def _save_checkpoint(self) -> None:
         self._checkpoint.copy_from(self.state)
         self._checkpoint_step = self.step_count
 
     def _check(self, where: str) -> None:
+        h = self.health()
+        if h["nonfinite"]:
+            k = h["first_nonfinite"]
+            self._fail(f"non-finite state in {where}: {h['nonfinite']} particle(s), first particle {k}; likely a time "
+                       f"step too large for the stiffness (dt = {self.dt:.3g} s) or a deep initial overlap")
+        if h["outside"]:
+            k = h["first_outside"]
+            self._fail(f"{h['outside']} particle(s) left the domain {self.domain[0].round(4).tolist()} .. "
+                       f"{self.domain[1].round(4).tolist()} m in {where}, first particle {k}; likely a missing wall, "
+                       "a particle tunnelling through one, or an explosion of the contact forces")
+        if h["kinetic"] > RUNAWAY_FACTOR * self.energy_budget:
+            self._fail(f"runaway kinetic energy in {where}: {h['kinetic']:.3g} J against a budget of "
+                       f"{self.energy_budget:.3g} J (initial kinetic energy plus a fall across the domain); fastest "
+                       f"particle {h['fastest']} at {h['max_speed']:.3g} m/s; likely dt = {self.dt:.3g} s is too large")
+        travel = h["max_speed"] * self.dt
+        if travel > TUNNELLING_FRACTION * self.contact_band and not self._tunnelling_warned:
+            self._tunnelling_warned = True
+            warnings.warn(
+                f"particle {h['fastest']} moves {travel:.3g} m per step at {h['max_speed']:.3g} m/s, more than "
+                f"{TUNNELLING_FRACTION} of the contact band {self.contact_band:.3g} m (node spacing / SDF margin): it may "
+                f"pass through a wall or another body; use dt <= "
+                f"{TUNNELLING_FRACTION * self.contact_band / h['max_speed']:.3g} s", TunnellingWarning, stacklevel=3)
         found = int(self.contacts.pair_count.numpy()[0])
         if found > self.contacts.pair_capacity:
             self.state.copy_from(self._checkpoint)

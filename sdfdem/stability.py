@@ -6,8 +6,11 @@
   ``t_c = 2.868 (m*^2 / (R* E*^2 v))^(1/5)``, taken for the scene's stiffest, lightest pair at the
   largest expected impact speed.
 
-A time step is accepted when ``dt <= RAYLEIGH_FRACTION * t_R`` and ``dt <= t_c / STEPS_PER_CONTACT``.
-The suggested time step is the smaller of the two limits.
+- contact band of a shape: the distance a node may travel in one step without skipping a contact,
+  the smaller of its mean edge length and two SDF cells.
+
+A time step is accepted when ``dt <= RAYLEIGH_FRACTION * t_R``, ``dt <= t_c / STEPS_PER_CONTACT``
+and ``v dt <= TUNNELLING_FRACTION * band``; the suggested time step is the smallest of the limits.
 """
 
 from __future__ import annotations
@@ -25,16 +28,36 @@ from .materials import Material, effective_modulus
 RAYLEIGH_FRACTION = 0.3
 #: Fewest time steps a contact at the expected impact speed must last.
 STEPS_PER_CONTACT = 10
+#: Largest accepted Hertz overlap at the expected impact speed, as a fraction of the radius R*
+#: (beyond about R* a node can cross the other body's centre, where its SDF normal flips).
+MAX_OVERLAP_FRACTION = 0.5
+#: A particle may move at most this fraction of the contact band (node spacing, SDF margin) per step.
+TUNNELLING_FRACTION = 0.5
 
 
 class TimeStepWarning(UserWarning):
-    """The time step exceeds the guidance (raised as an error with ``strict_dt=True``)."""
+    """The time step exceeds the guidance (an error with ``time_step_check="error"``)."""
+
+
+class SoftContactWarning(UserWarning):
+    """Impacts at the expected speed would overlap a good part of the radius: bodies may pass through."""
+
+
+def contact_band(shape) -> float:
+    """Distance [m] a node of ``shape`` may travel per step: min(mean edge length, 2 SDF cells)."""
+    edges = shape.vertices[shape.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)]
+    return min(float(np.mean(np.linalg.norm(edges[:, 0] - edges[:, 1], axis=1))), 2.0 * shape.dx)
 
 
 def rayleigh_time_step(material: Material, radius: float) -> float:
     """Rayleigh time step [s] of a particle of ``radius`` [m] made of ``material``."""
     nu = material.poisson_ratio
     return math.pi * radius * math.sqrt(material.density / material.shear_modulus) / (0.1631 * nu + 0.8766)
+
+
+def hertz_max_overlap(m_star: float, r_star: float, e_star: float, speed: float) -> float:
+    """Largest overlap [m] of an elastic Hertz impact at normal ``speed`` [m/s]."""
+    return (15.0 * m_star * speed**2 / (16.0 * e_star * math.sqrt(r_star))) ** 0.4
 
 
 def hertz_contact_time(m_star: float, r_star: float, e_star: float, speed: float) -> float:
@@ -54,6 +77,10 @@ class TimeStepReport:
     """The expected impact speed used [m/s]."""
     suggested: float
     """min(RAYLEIGH_FRACTION * rayleigh, contact_time / STEPS_PER_CONTACT) [s]."""
+    overlap_fraction: float = 0.0
+    """Largest Hertz overlap at the expected impact speed, over R* (the softest, heaviest pair)."""
+    band_limit: float = math.inf
+    """TUNNELLING_FRACTION * smallest contact band / impact speed [s]."""
 
     @property
     def ok(self) -> bool:
@@ -61,30 +88,46 @@ class TimeStepReport:
 
     def message(self) -> str:
         return (f"time step dt = {self.dt:.3g} s exceeds the guidance: the Rayleigh time step is {self.rayleigh:.3g} s "
-                f"(dt should be <= {RAYLEIGH_FRACTION} of it) and a Hertz contact at {self.impact_speed:.3g} m/s lasts "
-                f"{self.contact_time:.3g} s (dt should be <= 1/{STEPS_PER_CONTACT} of it); use dt <= "
-                f"{self.suggested:.3g} s, or pass impact_speed= if impacts are slower")
+                f"(dt should be <= {RAYLEIGH_FRACTION} of it), a Hertz contact at {self.impact_speed:.3g} m/s lasts "
+                f"{self.contact_time:.3g} s (dt should be <= 1/{STEPS_PER_CONTACT} of it), and at that speed a node "
+                f"should move at most {TUNNELLING_FRACTION} of the contact band per step (dt <= {self.band_limit:.3g} s);"
+                f" use dt <= {self.suggested:.3g} s, or pass impact_speed= if impacts are slower")
 
 
 def check_time_step(dt: float, materials: list[Material], particle_material: np.ndarray, volume: np.ndarray,
                     radius: np.ndarray, mass: np.ndarray, wall_materials: list[int], impact_speed: float,
-                    strict: bool) -> TimeStepReport:
+                    strict: bool, quiet: bool = False, band: float = math.inf) -> TimeStepReport:
     """Compare ``dt`` with the Rayleigh and Hertz limits of the scene; warn (or raise if ``strict``)."""
     r_eq = (3.0 * volume / (4.0 * math.pi)) ** (1.0 / 3.0)
     rayleigh = min(rayleigh_time_step(materials[m], r) for m, r in zip(particle_material, r_eq))
     # the shortest contact: lightest, smallest, stiffest particle against its own kind or a wall
     contact = math.inf
+    overlap = 0.0
     for m in np.unique(particle_material):
         sel = particle_material == m
         k = int(np.argmin(mass[sel] / radius[sel]))
         mi, ri = float(mass[sel][k]), float(radius[sel][k])
         partners = [(materials[m], 0.5 * mi, 0.5 * ri)] + [(materials[w], mi, ri) for w in wall_materials]
         for other, m_star, r_star in partners:
-            contact = min(contact, hertz_contact_time(m_star, r_star, effective_modulus(materials[m], other),
-                                                      impact_speed))
+            e_star = effective_modulus(materials[m], other)
+            contact = min(contact, hertz_contact_time(m_star, r_star, e_star, impact_speed))
+        k = int(np.argmax(mass[sel] / radius[sel] ** 3))  # the densest: deepest overlap per size
+        mi, ri = float(mass[sel][k]), float(radius[sel][k])
+        for other, m_star, r_star in [(materials[m], 0.5 * mi, 0.5 * ri)] + [(materials[w], mi, ri)
+                                                                             for w in wall_materials]:
+            e_star = effective_modulus(materials[m], other)
+            overlap = max(overlap, hertz_max_overlap(m_star, r_star, e_star, impact_speed) / r_star)
+    band_limit = TUNNELLING_FRACTION * band / impact_speed
     report = TimeStepReport(dt=dt, rayleigh=rayleigh, contact_time=contact, impact_speed=impact_speed,
-                            suggested=min(RAYLEIGH_FRACTION * rayleigh, contact / STEPS_PER_CONTACT))
-    if not report.ok:
+                            suggested=min(RAYLEIGH_FRACTION * rayleigh, contact / STEPS_PER_CONTACT, band_limit),
+                            overlap_fraction=overlap, band_limit=band_limit)
+    if overlap > MAX_OVERLAP_FRACTION and not quiet:
+        warnings.warn(
+            f"impacts at {impact_speed:.3g} m/s would overlap up to {overlap:.0%} of the contact radius R* by Hertz "
+            f"theory (more than {MAX_OVERLAP_FRACTION:.0%}): such contacts are too soft for the speed, and particles "
+            "may pass through each other; use a stiffer material or slower impacts (impact_speed= states the "
+            "expected speed)", SoftContactWarning, stacklevel=3)
+    if not report.ok and not quiet:
         if strict:
             raise InputError(report.message())
         warnings.warn(report.message(), TimeStepWarning, stacklevel=3)

@@ -1,0 +1,57 @@
+"""Run-time health check: one cheap pass over the particles, read back every check interval.
+
+Counts particles with a non-finite state and particles outside the domain box, keeps the first
+such particle, the fastest particle and its speed, and sums the kinetic energy.
+"""
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+#: Layout of the int results: [non-finite count, first non-finite id, outside count, first outside id, fastest id]
+HEALTH_INTS = 5
+
+
+@wp.kernel
+def health_kernel(
+    # Model:
+    particle_mass: wp.array(dtype=float),
+    domain_lo: wp.vec3d,
+    domain_hi: wp.vec3d,
+    # Data in:
+    particle_position_in: wp.array(dtype=wp.vec3d),
+    particle_velocity_in: wp.array(dtype=wp.vec3),
+    particle_angular_momentum_in: wp.array(dtype=wp.vec3),
+    particle_angular_velocity_in: wp.array(dtype=wp.vec3),
+    # Out:
+    ints_out: wp.array(dtype=int),
+    max_speed_out: wp.array(dtype=float),
+    kinetic_out: wp.array(dtype=float),
+):
+    i = wp.tid()
+    x = particle_position_in[i]
+    v = particle_velocity_in[i]
+    w = particle_angular_velocity_in[i]
+    ok = wp.isfinite(x) and wp.isfinite(v) and wp.isfinite(particle_angular_momentum_in[i]) and wp.isfinite(w)
+    if not ok:
+        wp.atomic_add(ints_out, 0, 1)
+        wp.atomic_min(ints_out, 1, i)
+        return
+    if x[0] < domain_lo[0] or x[1] < domain_lo[1] or x[2] < domain_lo[2] or x[0] > domain_hi[0] or \
+            x[1] > domain_hi[1] or x[2] > domain_hi[2]:
+        wp.atomic_add(ints_out, 2, 1)
+        wp.atomic_min(ints_out, 3, i)
+    speed = wp.length(v)
+    wp.atomic_max(max_speed_out, 0, speed)
+    wp.atomic_add(kinetic_out, 0, 0.5 * particle_mass[i] * wp.dot(v, v) + 0.5 * wp.dot(w, particle_angular_momentum_in[i]))
+
+
+@wp.kernel
+def fastest_kernel(
+    max_speed_in: wp.array(dtype=float),
+    particle_velocity_in: wp.array(dtype=wp.vec3),
+    ints_out: wp.array(dtype=int),
+):
+    i = wp.tid()
+    if wp.length(particle_velocity_in[i]) == max_speed_in[0]:
+        wp.atomic_min(ints_out, 4, i)

@@ -1,0 +1,171 @@
+"""Stiff and extreme cases: each states what must happen (tests of the engine's guards and limits)."""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from sdfdem import Features, InputError, Material, SceneBuilder, Shape, SimulationError
+from sdfdem.stability import TimeStepWarning, rayleigh_time_step
+
+
+def test_rayleigh_time_step_of_a_steel_sphere():
+    steel = Material(7800.0, 2.1e11, 0.3)
+    g = 2.1e11 / (2 * 1.3)
+    expected = math.pi * 0.01 * math.sqrt(7800.0 / g) / (0.1631 * 0.3 + 0.8766)
+    assert rayleigh_time_step(steel, 0.01) == pytest.approx(expected, rel=1e-12)
+    assert 1.0e-5 < expected < 1.2e-5
+
+
+def drop_scene(youngs, speed=0.5, radius=0.005, density=2500.0):
+    mat = Material(density, youngs, 0.25, restitution=0.5, friction=0.3)
+    b = SceneBuilder(gravity=(0.0, 0.0, -9.81))
+    b.add_particle(Shape.icosphere(radius, cells_across=24), mat, position=(0.0, 0.0, radius + 0.002),
+                   velocity=(0.0, 0.0, -speed))
+    b.add_plane((0, 0, 0), (0, 0, 1), mat)
+    return b
+
+
+@pytest.mark.parametrize("youngs", [1e7, 1e9, 2e11])
+def test_stiff_materials_are_stable_with_the_suggested_time_step(youngs):
+    b = drop_scene(youngs)
+    dt = b.suggest_time_step().suggested
+    sim = b.build("cpu", dt=dt, time_step_check="error")
+    e0 = sim.energies()["total"]
+    peak = e0
+    for _ in range(20):
+        sim.step(max(1, int(8e-3 / dt / 20)))  # 8 ms: the fall, the impact and the rebound
+        peak = max(peak, sim.energies()["total"])
+    assert np.all(np.isfinite(sim.positions()))
+    assert peak <= e0 * (1 + 1e-3), "energy stays bounded (it can only be dissipated)"
+    assert sim.velocities()[0, 2] > 0.0, "it has bounced"
+
+
+@pytest.mark.parametrize("youngs", [1e7, 2e11])
+def test_a_time_step_ten_times_too_large_is_refused_or_warned_never_nan(youngs):
+    b = drop_scene(youngs, speed=2.0)
+    dt = 10.0 * b.suggest_time_step().suggested
+    with pytest.raises(InputError, match=r"exceeds the guidance.*use dt <= "):
+        b.build("cpu", dt=dt, time_step_check="error")
+    with pytest.warns(TimeStepWarning, match="Rayleigh time step"):
+        sim = b.build("cpu", dt=dt)
+    try:
+        sim.step(int(0.02 / dt) + 1)
+    except SimulationError as exc:  # stopped by the health check, state rolled back
+        assert "detected at step" in str(exc)
+    assert np.all(np.isfinite(sim.positions())) and np.all(np.isfinite(sim.velocities()))
+
+
+def test_high_speed_impact_does_not_tunnel_through_a_wall_or_a_particle():
+    """At 30 m/s the paper's soft material (E = 0.01 GPa) would overlap more than the radius by
+    Hertz theory: the set-up says so. A wall still stops the particle (its normal never flips), and
+    a stiff enough pair (E = 10 GPa) bounces off each other instead of passing through."""
+    from sdfdem.stability import SoftContactWarning
+
+    r = 0.004
+    soft = Material(2000.0, 1e7, 0.2, restitution=0.8)
+    b = SceneBuilder()
+    b.add_particle(Shape.icosphere(r, cells_across=24), soft, position=(0.0, 0.0, 0.02), velocity=(0.0, 0.0, -30.0))
+    b.add_plane((0, 0, -0.01), (0, 0, 1), soft)
+    dt = b.suggest_time_step().suggested
+    with pytest.warns(SoftContactWarning, match="would overlap up to"):
+        sim = b.build("cpu", dt=dt, time_step_check="error")
+    sim.step(int(2.5e-3 / dt))
+    assert sim.positions()[0, 2] > -0.01 and sim.velocities()[0, 2] > 10.0, "it bounced off the floor"
+    stiff = Material(2000.0, 1e10, 0.2, restitution=0.8)
+    b = SceneBuilder()
+    b.add_particle(Shape.icosphere(r, cells_across=24), stiff, position=(0.03, 0.0, 0.0), velocity=(-30.0, 0.0, 0.0))
+    b.add_particle(Shape.icosphere(r, cells_across=24), stiff, position=(-0.03, 0.0, 0.0), velocity=(30.0, 0.0, 0.0))
+    dt = b.suggest_time_step().suggested
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # neither a soft-contact nor a tunnelling warning
+        sim = b.build("cpu", dt=dt, time_step_check="error")
+        sim.step(int(2.5e-3 / dt))
+    x, v = sim.positions(), sim.velocities()
+    assert x[0, 0] > x[1, 0] and v[0, 0] > 20.0 > -20.0 > v[1, 0], "the two spheres bounced off each other"
+
+
+@pytest.mark.parametrize("ratio_kind", ["mass", "size"])
+def test_extreme_mass_or_size_ratio_conserves_momentum(ratio_kind):
+    light = Material(2.0, 1e7, 0.2)
+    heavy = Material(2000.0, 1e7, 0.2)
+    b = SceneBuilder()
+    if ratio_kind == "mass":  # equal spheres, 1:1000 in mass
+        r1 = r2 = 0.005
+        m1, m2 = light, heavy
+    else:  # 1:10 in size, same material
+        r1, r2 = 0.002, 0.02
+        m1 = m2 = heavy
+    b.add_particle(Shape.icosphere(r1, cells_across=24), m1, position=(-r1 - 0.0005, 0.0005, 0.0),
+                   velocity=(0.5, 0.0, 0.0))
+    b.add_particle(Shape.icosphere(r2, cells_across=32), m2, position=(r2, 0.0, 0.0))
+    dt = b.suggest_time_step().suggested
+    sim = b.build("cpu", dt=dt, time_step_check="error", features=Features(track_max_depth=True))
+    mass = sim.masses()
+    p0 = (mass[:, None] * sim.velocities()).sum(0)
+    e0 = sim.energies()["kinetic"]
+    sim.step(int(0.01 / dt))
+    p1 = (mass[:, None] * sim.velocities()).sum(0)
+    assert sim.max_depth() > 0.0, "they met"
+    assert np.linalg.norm(p1 - p0) < 1e-5 * np.linalg.norm(p0)
+    assert sim.energies()["kinetic"] <= e0 * 1.01
+    assert sim.velocities()[0, 0] < 0.5, "the small one bounced"
+
+
+def test_deep_initial_overlap_separates_within_an_energy_bound():
+    """Two spheres placed 50 % overlapping: pushed apart, and the kinetic energy they leave with is at
+    most the elastic energy stored at the start (nothing is created)."""
+    mat = Material(2000.0, 1e7, 0.2, restitution=0.5)
+    b = SceneBuilder()
+    r = 0.005
+    s = Shape.icosphere(r, cells_across=32)
+    b.add_particle(s, mat, position=(-0.5 * r, 0.0, 0.0))
+    b.add_particle(s, mat, position=(0.5 * r, 0.0, 0.0))
+    dt = b.suggest_time_step().suggested
+    sim = b.build("cpu", dt=dt, features=Features(track_energy=True), time_step_check="error")
+    stored = sim.energies()["elastic"]
+    assert stored > 0.0
+    sim.step(int(0.02 / dt))
+    x = sim.positions()
+    assert x[1, 0] - x[0, 0] > 2 * r, "separated"
+    assert sim.energies()["kinetic"] <= 1.05 * stored, "no explosion of energy beyond what was stored"
+
+
+def test_scene_far_from_the_origin_matches_the_scene_at_the_origin():
+    """A scene offset by 1 km gives the same relative motion: centres are float64 and pair geometry
+    is computed relative to one centre."""
+    results = []
+    for offset in (0.0, 1000.0):
+        mat = Material(2000.0, 1e7, 0.2, restitution=0.5, friction=0.3)
+        b = SceneBuilder(gravity=(0.0, 0.0, -9.81))
+        s = Shape.icosphere(0.005, cells_across=24)
+        o = np.array([offset, -offset, offset])
+        b.add_particle(s, mat, position=o + (0.0, 0.0, 0.0052), velocity=(0.05, 0.0, 0.0))
+        b.add_particle(s, mat, position=o + (0.0101, 0.0, 0.0051), velocity=(-0.05, 0.0, 0.0))
+        b.add_plane(o, (0, 0, 1), mat)
+        sim = b.build("cpu", dt=2e-5)
+        sim.step(5000)
+        results.append((sim.positions() - o, sim.velocities()))
+    assert np.allclose(results[0][0], results[1][0], atol=1e-7)
+    assert np.allclose(results[0][1], results[1][1], atol=1e-5)
+
+
+def test_health_check_stops_a_run_that_goes_non_finite_and_rolls_back():
+    b = drop_scene(1e7)
+    sim = b.build("cpu", dt=1e-5, check_interval=50)
+    sim.step(50)
+    good = sim.positions()
+    v = sim.state.velocity.numpy()
+    v[0, 0] = np.nan
+    sim.state.velocity.assign(v)
+    with pytest.raises(SimulationError, match=r"non-finite state .* first particle 0.*rolled back to step 50"):
+        sim.step(50)
+    assert sim.step_count == 50 and np.array_equal(sim.positions(), good)
+
+
+def test_particles_starting_outside_the_walls_are_refused():
+    b = drop_scene(1e7)
+    b.add_particle(Shape.icosphere(0.005, cells_across=16), Material(2000.0, 1e7, 0.2), position=(0, 0, -0.01))
+    with pytest.raises(InputError, match=r"particle 1 .* behind wall 'plane0'"):
+        b.build("cpu", dt=1e-5)
