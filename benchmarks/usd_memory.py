@@ -81,6 +81,7 @@ def main(argv=None):
     }
     os.makedirs(args.out, exist_ok=True)
     tag = "cpu" if sim.device.is_cpu else "cuda"
+    tag = f"{tag}_every{args.every}"
     write_json(os.path.join(args.out, f"usd_memory_{tag}.json"), result)
     try:
         import matplotlib

@@ -5,6 +5,7 @@ Stage layout (``run.usda`` plus the folder ``run.usda.clips/``)::
     /World                       Xform, default prim; upAxis Z, metersPerUnit 1
       /Particles                 PointInstancer: positions, orientations(f), protoIndices, ids
                                  [+ velocities, angularVelocities] time-sampled per output frame
+                                 [+ primvars:shapeId]
         /Prototypes/<shape>      one Mesh per shape, in its body frame (the mesh the simulation used)
       /Walls/<name>              planes (a large square) and boxes as Meshes; visibility time-sampled
                                  when a wall is switched off or on (gates)
@@ -53,7 +54,8 @@ class UsdRecorder:
         sim: the simulator to record.
         every_steps: output interval in steps; or
         every_time: output interval in simulated seconds (rounded to whole steps).
-        velocities: also write ``velocities`` and ``angularVelocities`` (USD wants degrees/s).
+        velocities: also write ``velocities``, ``angularVelocities`` (USD wants degrees/s) and the
+            primvar ``shapeId``.
         chunk_bytes: cap on the frame data kept in memory before a chunk is written.
     """
 
@@ -132,6 +134,9 @@ class UsdRecorder:
         if self.velocities:
             inst.CreateVelocitiesAttr()
             inst.CreateAngularVelocitiesAttr()
+            # the shape id of each particle as a primvar too (constant: particles keep their shape)
+            UsdGeom.PrimvarsAPI(inst).CreatePrimvar("shapeId", Sdf.ValueTypeNames.IntArray, UsdGeom.Tokens.vertex).Set(
+                Vt.IntArray.FromNumpy(self._proto_indices))
         self._define_walls(stage)
         self._stage = stage
         self._write_manifest()

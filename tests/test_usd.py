@@ -78,6 +78,8 @@ def test_round_trip_of_a_multi_shape_run(tmp_path, device):
         assert np.allclose(np.array(inst.GetVelocitiesAttr().Get(k)), v, atol=1e-6)
         assert list(inst.GetProtoIndicesAttr().Get(k)) == [0, 1, 0, 1, 0, 1]
         assert list(inst.GetIdsAttr().Get(k)) == list(range(6))
+    shape_id = UsdGeom.PrimvarsAPI(inst).GetPrimvar("shapeId")
+    assert list(shape_id.Get()) == [0, 1, 0, 1, 0, 1] and shape_id.GetInterpolation() == "vertex"
     protos = inst.GetPrototypesRel().GetTargets()
     assert len(protos) == 2
     for target, shape in zip(protos, shapes):
