@@ -17,7 +17,7 @@ import functools
 
 import warp as wp
 
-from .contact_model import hertz_energy, make_contact_force
+from .contact_model import hertz_energy, make_contact_force, pressure_energy
 from .sdf import sdf_sample
 
 wp.set_module_options({"enable_backward": False})
@@ -26,7 +26,7 @@ wp.set_module_options({"enable_backward": False})
 @functools.lru_cache(maxsize=None)
 def make_narrow_phase_kernel(
     damping: bool, friction: bool, rotation: bool, potential_normal: bool, track_energy: bool, track_depth: bool,
-    nodes_per_item: int,
+    nodes_per_item: int, area: bool = False,
 ):
     """Narrow-phase kernel compiled for exactly the features a scene uses.
 
@@ -39,8 +39,11 @@ def make_narrow_phase_kernel(
     makes the elastic force the exact gradient of the energy (8/15) E* sqrt(R*) d^(5/2) of the
     sampled field (energy-conserving contact); without it the force is the paper's k_n d along the
     unit normal, which is not a gradient where |grad SDF| != 1 (near edges and vertices).
+
+    With ``area`` each node presses with the Hertz-consistent pressure over half its area (the other
+    half comes from the other direction of the two-way sampling); see ``ContactModel.AREA``.
     """
-    contact_force = make_contact_force(damping, friction)
+    contact_force = make_contact_force(damping, friction, area)
     chunk = int(nodes_per_item)
 
     @wp.kernel(enable_backward=False, module="unique", module_options={"enable_backward": False})
@@ -54,6 +57,7 @@ def make_narrow_phase_kernel(
         shape_node_start: wp.array(dtype=int),
         shape_node_count: wp.array(dtype=int),
         node_position: wp.array(dtype=wp.vec3),
+        node_area: wp.array(dtype=float),
         particle_shape: wp.array(dtype=int),
         particle_material: wp.array(dtype=int),
         particle_radius: wp.array(dtype=float),
@@ -144,10 +148,14 @@ def make_narrow_phase_kernel(
                 elastic_scale = float(1.0)
                 if wp.static(potential_normal):
                     elastic_scale = grad_len
+                area_weight = float(0.0)
+                if wp.static(area):
+                    area_weight = 0.5 * node_area[nodes_b + node]
                 force_b = contact_force(
                     depth,
                     normal,
                     elastic_scale,
+                    area_weight,
                     v_rel,
                     e_star,
                     r_star,
@@ -161,7 +169,10 @@ def make_narrow_phase_kernel(
                     t_a_sum = t_a_sum + wp.cross(arm_a, -force_b)
                     t_b_sum = t_b_sum + wp.cross(arm_b, force_b)
                 if wp.static(track_energy):
-                    e_sum = e_sum + hertz_energy(depth, e_star, r_star)
+                    if wp.static(area):
+                        e_sum = e_sum + pressure_energy(depth, e_star, r_star, area_weight)
+                    else:
+                        e_sum = e_sum + hertz_energy(depth, e_star, r_star)
                 if wp.static(track_depth):
                     wp.atomic_max(max_depth_out, 0, depth)
                 count = count + 1

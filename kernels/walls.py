@@ -20,7 +20,7 @@ import functools
 
 import warp as wp
 
-from .contact_model import hertz_energy, make_contact_force
+from .contact_model import hertz_energy, make_contact_force, pressure_energy
 
 wp.set_module_options({"enable_backward": False})
 
@@ -73,10 +73,10 @@ def box_distance(p_rel: wp.vec3, rotation: wp.quat, half: wp.vec3) -> float:
 
 @functools.lru_cache(maxsize=None)
 def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxes: bool, average: bool,
-                             track_energy: bool, track_depth: bool):
+                             track_energy: bool, track_depth: bool, area: bool = False):
     """Kernel over particles: contacts of the particle's nodes with every wall near it, each wall's
     contact points averaged or summed (eq. 20) and added to the particle's force and torque."""
-    contact_force = make_contact_force(damping, friction)
+    contact_force = make_contact_force(damping, friction, area)
 
     @wp.kernel(enable_backward=False, module="unique", module_options={"enable_backward": False})
     def wall_contacts(
@@ -84,6 +84,7 @@ def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxe
         shape_node_start: wp.array(dtype=int),
         shape_node_count: wp.array(dtype=int),
         node_position: wp.array(dtype=wp.vec3),
+        node_area: wp.array(dtype=float),
         particle_shape: wp.array(dtype=int),
         particle_material: wp.array(dtype=int),
         particle_radius: wp.array(dtype=float),
@@ -163,12 +164,18 @@ def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxe
                 v_rel = v_i
                 if wp.static(rotation):
                     v_rel = v_rel + wp.cross(w_i, arm)
-                f = contact_force(depth, n, 1.0, v_rel, e_star, r, m_i, beta, mu, friction_speed)
+                area_weight = float(0.0)
+                if wp.static(area):
+                    area_weight = node_area[first + k]  # one-way: the wall has no nodes
+                f = contact_force(depth, n, 1.0, area_weight, v_rel, e_star, r, m_i, beta, mu, friction_speed)
                 f_sum = f_sum + f
                 if wp.static(rotation):
                     t_sum = t_sum + wp.cross(arm, f)
                 if wp.static(track_energy):
-                    e_sum = e_sum + hertz_energy(depth, e_star, r)
+                    if wp.static(area):
+                        e_sum = e_sum + pressure_energy(depth, e_star, r, area_weight)
+                    else:
+                        e_sum = e_sum + hertz_energy(depth, e_star, r)
                 if wp.static(track_depth):
                     wp.atomic_max(max_depth_out, 0, depth)
                 count = count + 1

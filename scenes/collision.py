@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from sdfdem.features import ContactReduction, Features, NormalForce
+from sdfdem.features import ContactModel, ContactReduction, Features, NormalForce
 from sdfdem.materials import Material, effective_modulus
 from sdfdem.scene import Scene
 from sdfdem.shapes import Shape
@@ -28,16 +28,18 @@ from sdfdem.shapes import Shape
 from sdfdem.transforms import quat_from_euler_deg, random_quaternion, rotate
 
 SHAPES = {
-    "sphere": {"radius": 0.0364, "make": lambda r, n: Shape.icosphere(r, subdivisions=2, cells_across=n)},
-    "icosahedron": {"radius": 0.0596, "make": lambda r, n: Shape.paper_icosahedron(r, cells_across=n)},
+    "sphere": {"radius": 0.0364, "make": lambda r, n, lv: Shape.icosphere(r, subdivisions=2 if lv is None else lv,
+                                                                         cells_across=n)},
+    "icosahedron": {"radius": 0.0596, "make": lambda r, n, lv: Shape.paper_icosahedron(r, cells_across=n)},
 }
 MATERIAL = {"density": 2650.0, "youngs_modulus": 1.0e7, "poisson_ratio": 0.2, "restitution": 1.0, "friction": 0.0}
 
 
-def hertz_prediction(radius: float, mass: float, material: Material, speed: float) -> dict:
-    """Hertz theory for two equal spheres of bounding radius ``radius`` meeting at ``speed``."""
-    r_star = radius / 2.0
-    m_star = mass / 2.0
+def hertz_prediction(radius: float, mass: float, material: Material, speed: float, *, plane: bool = False) -> dict:
+    """Hertz theory for two equal spheres of bounding radius ``radius`` meeting at ``speed`` (or one
+    sphere hitting a rigid-body plane of the same material)."""
+    r_star = radius if plane else radius / 2.0
+    m_star = mass if plane else mass / 2.0
     e_star = effective_modulus(material, material)
     overlap = (15.0 * m_star * speed**2 / (16.0 * e_star * math.sqrt(r_star))) ** 0.4
     time = 2.868 * (m_star**2 / (r_star * e_star**2 * speed)) ** 0.2
@@ -61,10 +63,18 @@ class CollisionScene(Scene):
                             help="combine a pair's contact points by averaging (paper eq. 20) or summing")
         parser.add_argument("--normal-force", choices=[r.value for r in NormalForce], default="potential",
                             help="'potential' (energy-conserving, default) or 'paper' (unit normal, eq. 8/10)")
+        parser.add_argument("--contact-model", choices=[r.value for r in ContactModel], default="node",
+                            help="'node' (the paper's Hertz per node) or 'area' (Hertz-consistent pressure; "
+                                 "needs --reduction sum)")
+        parser.add_argument("--subdivisions", type=int, default=None,
+                            help="icosphere level of the sphere (default 2: 162 nodes)")
+        parser.add_argument("--sample-every", type=int, default=10, help="steps between samples of the time series")
+        parser.add_argument("--against", choices=["particle", "plane"], default="particle",
+                            help="head-on against an equal particle (default) or one particle against a plane")
 
     def build(self, options, device):
         spec = SHAPES[options.shape]
-        shape = spec["make"](spec["radius"], options.cells_across)
+        shape = spec["make"](spec["radius"], options.cells_across, options.subdivisions)
         material = Material(**MATERIAL, name="table1")
         if options.orientation == "symmetric":
             q_left = q_right = np.array([0.0, 0.0, 0.0, 1.0])
@@ -78,26 +88,30 @@ class CollisionScene(Scene):
         from sdfdem.builder import SceneBuilder
 
         b = SceneBuilder()
-        v = 0.5 * options.speed
+        plane = options.against == "plane"
+        v = options.speed if plane else 0.5 * options.speed
         b.add_particle(shape, material, position=(-reach_left - 0.5 * options.gap, 0.0, 0.0), orientation=q_left,
                        velocity=(v, 0.0, 0.0))
-        b.add_particle(shape, material, position=(reach_right + 0.5 * options.gap, 0.0, 0.0), orientation=q_right,
-                       velocity=(-v, 0.0, 0.0))
+        if plane:
+            b.add_plane((0.0, 0.0, 0.0), (-1.0, 0.0, 0.0), material, name="target")
+        else:
+            b.add_particle(shape, material, position=(reach_right + 0.5 * options.gap, 0.0, 0.0),
+                           orientation=q_right, velocity=(-v, 0.0, 0.0))
         features = Features(rotation=True, reduction=options.reduction, normal_force=options.normal_force,
-                            track_energy=True, track_max_depth=True)
+                            contact_model=options.contact_model, track_energy=True, track_max_depth=True)
         sim = b.build(device, dt=options.dt, features=features)
         self._radius = shape.bounding_radius
-        self._hertz = hertz_prediction(shape.bounding_radius, float(sim.masses()[0]), material, options.speed)
-        self._series = {"t": [], "translational": [], "rotational": [], "elastic": [], "contacts": []}
+        self._hertz = hertz_prediction(shape.bounding_radius, float(sim.masses()[0]), material, options.speed,
+                                       plane=plane)
+        self._series = {"t": [], "translational": [], "rotational": [], "elastic": [], "contacts": [], "force": []}
         self._initial = self._snapshot(sim)
         return sim
 
     def default_steps(self, options, sim):
         # at most: approach over the bounding spheres' gap (an upper bound of the true gap) and ten
         # Hertz contact times; the run stops earlier, once the particles have met and separated
-        radius = self._radius
         x = sim.positions()[:, 0]
-        gap = (x[1] - x[0]) - 2.0 * radius + options.gap + 2.0 * radius
+        gap = (x[1] - x[0] if len(x) > 1 else -x[0]) + options.gap  # centre distance: an upper bound
         return int(math.ceil((gap / options.speed + 10.0 * self._hertz["contact_time"]) / options.dt))
 
     def finished(self, sim):
@@ -107,7 +121,7 @@ class CollisionScene(Scene):
         return any(c) and len(c) > quiet and not any(c[-quiet:])
 
     def sample_interval(self, options, sim):
-        return 10
+        return options.sample_every
 
     def sample(self, sim):
         e = sim.energies()
@@ -116,7 +130,9 @@ class CollisionScene(Scene):
         s["translational"].append(e["translational"])
         s["rotational"].append(e["rotational"])
         s["elastic"].append(e["elastic"])
-        s["contacts"].append(sim.contact_count())
+        on_wall = int(np.any(sim.wall_reactions() != 0.0))
+        s["contacts"].append(sim.contact_count() + on_wall)
+        s["force"].append(float(np.linalg.norm(sim.forces()[0])))
 
     @staticmethod
     def _snapshot(sim) -> dict:
@@ -144,7 +160,7 @@ class CollisionScene(Scene):
             contact["duration"] = contact["end"] - contact["start"]
         total = s["translational"] + s["rotational"] + s["elastic"]
         ke0 = before["kinetic"]
-        p_scale = float(np.sum(sim.masses()) * 0.5 * abs(float(np.linalg.norm(before["velocities"][0]))))
+        p_scale = float(np.sum(sim.masses()) * abs(float(np.linalg.norm(before["velocities"][0]))))
         return {
             "shape": sim.model.shapes[0].name,
             "radius": self._radius,
@@ -159,12 +175,20 @@ class CollisionScene(Scene):
             "rotational_after": after["rotational"],
             "rotational_fraction_after": after["rotational"] / after["kinetic"],
             "energy_band": [float(total.min() / ke0), float(total.max() / ke0)],
-            "momentum_change_relative": float(np.linalg.norm(after["momentum"] - before["momentum"]) / p_scale),
-            "angular_momentum_change": float(np.linalg.norm(after["angular_momentum"] - before["angular_momentum"])),
+            "momentum_change_relative": None if sim.model.wall_count else
+            float(np.linalg.norm(after["momentum"] - before["momentum"]) / p_scale),
+            "angular_momentum_change": None if sim.model.wall_count else
+            float(np.linalg.norm(after["angular_momentum"] - before["angular_momentum"])),
+            "restitution": float(-after["velocities"][0][0] / before["velocities"][0][0]) if sim.model.wall_count
+            else float((after["velocities"][1][0] - after["velocities"][0][0])
+                       / (before["velocities"][0][0] - before["velocities"][1][0])),
             "velocities_before": before["velocities"],
             "velocities_after": after["velocities"],
             "angular_velocities_after": after["angular_velocities"],
             "contact": contact,
+            "max_force": float(np.max(s["force"])) if len(s["force"]) else 0.0,
+            "max_force_over_hertz": float(np.max(s["force"])) / self._hertz["max_force"] if len(s["force"]) else 0.0,
+            "contact_time_over_hertz": contact.get("duration", 0.0) / self._hertz["contact_time"],
             "series": self._series,
         }
 

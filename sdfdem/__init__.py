@@ -13,7 +13,7 @@ if not _os.path.isdir(_os.path.join(_os.path.dirname(__file__), "kernels")) and 
 
 from .builder import SceneBuilder
 from .errors import CapacityError, DeviceError, InputError, MeshError, SdfdemError, SimulationError
-from .features import ContactReduction, Features, NormalForce
+from .features import ContactModel, ContactReduction, Features, NormalForce
 from .materials import Material
 from .shapes import SdfGrid, Shape
 from .simulator import Simulator
@@ -22,6 +22,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "CapacityError",
+    "ContactModel",
     "ContactReduction",
     "DeviceError",
     "Features",

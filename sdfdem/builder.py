@@ -366,6 +366,7 @@ class SceneBuilder:
         n = self.particle_count
         used_shapes = sorted(set(self._p_shape))
         sdf_parts, offsets, dims, origins, dxs, node_parts, node_start, node_count = [], [], [], [], [], [], [], []
+        area_parts = []
         offset = 0
         node_offset = 0
         for k, shape in enumerate(self.shapes):
@@ -381,6 +382,7 @@ class SceneBuilder:
             dxs.append(shape.dx)
             offset += flat.size
             node_parts.append(np.asarray(shape.nodes, dtype=np.float32))
+            area_parts.append(np.asarray(shape.node_areas, dtype=np.float32))
             node_start.append(node_offset)
             node_count.append(shape.node_count)
             node_offset += shape.node_count
@@ -429,6 +431,7 @@ class SceneBuilder:
             shape_node_start=arr(np.asarray(node_start, dtype=np.int32), int),
             shape_node_count=arr(np.asarray(node_count, dtype=np.int32), int),
             node_position=arr(np.concatenate(node_parts).astype(np.float32), wp.vec3),
+            node_area=arr(np.concatenate(area_parts).astype(np.float32), float),
             material_pair_e_star=arr(e_star.ravel().astype(np.float32), float),
             material_pair_damping=arr(damping.ravel().astype(np.float32), float),
             material_pair_friction=arr(friction.ravel().astype(np.float32), float),

@@ -17,6 +17,19 @@ class ContactReduction(enum.Enum):
     """Add them as they are."""
 
 
+class ContactModel(enum.Enum):
+    """How a contact point's normal force depends on its depth."""
+
+    NODE_HERTZ = "node"
+    """The paper's: every contact point is a Hertz contact of the bounding radii,
+    ``(4/3) E* sqrt(R*) d^(3/2)`` (eqs. 10-11), combined by ``reduction`` (eq. 20)."""
+    AREA = "area"
+    """Each node carries its share A_k of the surface (a third of its triangles' areas) and presses
+    with the local pressure ``p(d) = E* sqrt(d) / (pi sqrt(R*))``, whose integral over the overlap
+    of two spheres is the Hertz force; pair sampling is two-way, so each direction carries half.
+    The pair force then converges to Hertz as the nodes are refined. Needs ``reduction="sum"``."""
+
+
 class NormalForce(enum.Enum):
     """How the Hertz force of a node inside another body's SDF is directed and sized."""
 
@@ -46,13 +59,15 @@ class Features:
     rotation: bool = True
     reduction: ContactReduction = ContactReduction.AVERAGE
     normal_force: NormalForce = NormalForce.POTENTIAL
+    contact_model: ContactModel = ContactModel.NODE_HERTZ
     track_energy: bool = False
     """Accumulate the elastic (Hertz) energy of all contacts every step."""
     track_max_depth: bool = False
     """Keep the largest contact depth seen since the last reset."""
 
     def __post_init__(self):
-        for name, kind in (("reduction", ContactReduction), ("normal_force", NormalForce)):
+        for name, kind in (("reduction", ContactReduction), ("normal_force", NormalForce),
+                           ("contact_model", ContactModel)):
             value = getattr(self, name)
             if not isinstance(value, kind):
                 try:
@@ -62,12 +77,17 @@ class Features:
                     raise InputError(f"{name} must be one of {allowed}, got {value!r}") from None
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("reduction", "normal_force"):
+            if f.name in ("reduction", "normal_force", "contact_model"):
                 continue
             inferable = f.name in ("gravity", "damping", "friction", "walls")
             if not (isinstance(value, bool) or (inferable and value is None)):
                 allowed = "True, False or None (inferred)" if inferable else "True or False"
                 raise InputError(f"feature {f.name} must be {allowed}, got {value!r}")
+        if self.contact_model is ContactModel.AREA and self.reduction is not ContactReduction.SUM:
+            raise InputError(
+                "contact_model='area' integrates a pressure over the nodes, so their forces must be summed: "
+                "pass reduction='sum' with it (averaging would divide the integral by the node count)"
+            )
 
     def as_dict(self) -> dict:
         return {f.name: (v.value if isinstance(v, enum.Enum) else v)

@@ -53,6 +53,8 @@ class Model:
     """Surface nodes per shape, int32, shape (S,)."""
     node_position: wp.array
     """Surface nodes of all shapes in their body frames [m], vec3, shape (sum of node counts,)."""
+    node_area: wp.array
+    """Surface area each node stands for (a third of its triangles') [m^2], float32, same shape."""
 
     # materials (pair tables, row-major over (material a, material b))
     material_pair_e_star: wp.array

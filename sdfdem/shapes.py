@@ -210,6 +210,19 @@ class Shape:
     def node_count(self) -> int:
         return int(self.nodes.shape[0])
 
+    @property
+    def node_areas(self) -> np.ndarray:
+        """Surface area each node stands for [m^2], shape (N,): a third of the area of every triangle
+        around the vertex (they sum to the surface area). Defined for the default nodes (the vertices)."""
+        if self.nodes.shape != self.vertices.shape or not np.array_equal(self.nodes, self.vertices):
+            raise InputError(f"shape {self.name!r}: node areas are defined for the vertex nodes only")
+        tri = self.vertices[self.faces]
+        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        out = np.zeros(len(self.vertices))
+        for k in range(3):
+            np.add.at(out, self.faces[:, k], area / 3.0)
+        return out
+
     def sdf(self, device=None) -> SdfGrid:
         """The shape's SDF grid, built on ``device`` on first use (then cached).
 

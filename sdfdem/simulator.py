@@ -22,7 +22,7 @@ import warp as wp
 import warnings
 
 from .errors import CapacityError, SimulationError
-from .features import ContactReduction, NormalForce
+from .features import ContactModel, ContactReduction, NormalForce
 from .kernels.broad_phase import find_pairs_kernel
 from .kernels.health import HEALTH_INTS, fastest_kernel, health_kernel
 from .kernels.integrate import make_integrate_kernels
@@ -69,15 +69,16 @@ class Simulator:
         # everything there), a few on CUDA so that one pair spreads over many threads
         self._nodes_per_item = model.max_nodes if self.device.is_cpu else min(model.max_nodes, NODES_PER_ITEM_CUDA)
         self._chunks = -(-model.max_nodes // self._nodes_per_item)
+        area = f.contact_model is ContactModel.AREA
         self._narrow = make_narrow_phase_kernel(
             f.damping, f.friction, f.rotation, f.normal_force == NormalForce.POTENTIAL, f.track_energy,
-            f.track_max_depth, self._nodes_per_item
+            f.track_max_depth, self._nodes_per_item, area
         )
         average = f.reduction == ContactReduction.AVERAGE
         self._reduce = make_pair_reduce_kernel(average, f.rotation, f.track_energy)
         if f.walls:
             self._wall_contacts = make_wall_contact_kernel(
-                f.damping, f.friction, f.rotation, model.has_boxes, average, f.track_energy, f.track_max_depth
+                f.damping, f.friction, f.rotation, model.has_boxes, average, f.track_energy, f.track_max_depth, area
             )
         self._grid_cell = 2.0 * model.max_radius
         dim = _grid_dim(model.particle_count)
@@ -117,8 +118,8 @@ class Simulator:
             self._narrow,
             dim=self._threads,
             inputs=[m.sdf_values, m.shape_sdf_offset, m.shape_sdf_dims, m.shape_sdf_origin, m.shape_sdf_dx,
-                    m.shape_node_start, m.shape_node_count, m.node_position, m.particle_shape, m.particle_material,
-                    m.particle_radius, m.particle_mass, len(m.materials), m.material_pair_e_star,
+                    m.shape_node_start, m.shape_node_count, m.node_position, m.node_area, m.particle_shape,
+                    m.particle_material, m.particle_radius, m.particle_mass, len(m.materials), m.material_pair_e_star,
                     m.material_pair_damping, m.material_pair_friction, m.friction_speed, self._chunks,
                     c.pair_capacity, self._threads, s.position, s.orientation, s.velocity, s.angular_velocity,
                     c.pair_count, c.pairs],
@@ -136,7 +137,7 @@ class Simulator:
             self._launch(
                 self._wall_contacts,
                 dim=m.particle_count,
-                inputs=[m.shape_node_start, m.shape_node_count, m.node_position, m.particle_shape,
+                inputs=[m.shape_node_start, m.shape_node_count, m.node_position, m.node_area, m.particle_shape,
                         m.particle_material, m.particle_radius, m.particle_mass, len(m.materials),
                         m.material_pair_e_star, m.material_pair_damping, m.material_pair_friction, m.friction_speed,
                         m.wall_count, m.wall_kind, m.wall_position, m.wall_normal, m.wall_orientation,
