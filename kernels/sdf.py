@@ -36,6 +36,35 @@ def build_sdf_kernel(
         sdf_out[tid] = max_dist
 
 
+@wp.kernel
+def overlap_kernel(
+    # Model:
+    mesh_id: wp.uint64,
+    origin: wp.vec3,
+    dx: float,
+    nx: int,
+    ny: int,
+    stride: int,
+    max_dist: float,
+    # Out:
+    count_out: wp.array(dtype=int),
+    first_out: wp.array(dtype=wp.vec3),
+):
+    """Count grid nodes (every ``stride``-th along each axis) where the winding number exceeds 1.5:
+    points inside the mesh twice, i.e. parts of a self-intersecting mesh that overlap."""
+    tid = wp.tid()
+    cx = (nx + stride - 1) // stride
+    cy = (ny + stride - 1) // stride
+    ix = (tid % cx) * stride
+    iy = ((tid // cx) % cy) * stride
+    iz = (tid // (cx * cy)) * stride
+    p = origin + dx * wp.vec3(float(ix), float(iy), float(iz))
+    query = wp.mesh_query_point_sign_winding_number(mesh_id, p, max_dist, 2.0, 1.5)
+    if query.result and query.sign < 0.0:
+        if wp.atomic_add(count_out, 0, 1) == 0:
+            first_out[0] = p
+
+
 @wp.struct
 class SdfSample:
     """Result of sampling a shape's SDF at a body-frame point."""

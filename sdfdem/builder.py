@@ -297,12 +297,11 @@ class SceneBuilder:
             from .stability import check_time_step
 
             mat_ids = np.asarray(self._p_material)
-            volume = np.array([self.shapes[k].volume for k in self._p_shape])
             radius = np.array([self.shapes[k].bounding_radius for k in self._p_shape])
             speed = self._default_impact_speed(radius) if impact_speed is None else float(impact_speed)
-            report = check_time_step(float(dt), self.materials, mat_ids, volume, radius, model.mass_host,
-                                     [w["material"] for w in self.walls], speed, strict=time_step_check == "error",
-                                     band=self._contact_band())
+            report = check_time_step(float(dt), self.materials, mat_ids, self._wave_radius(dev), radius,
+                                     model.mass_host, [w["material"] for w in self.walls], speed,
+                                     strict=time_step_check == "error", band=self._contact_band())
         state = self._build_state(dev, model)
         contacts = _allocate_contacts(dev, model, int(pair_capacity))
         sim = Simulator(model, state, contacts, dt=float(dt), use_graph=use_graph, check_interval=int(check_interval))
@@ -320,9 +319,19 @@ class SceneBuilder:
         volume = np.array([self.shapes[k].volume for k in self._p_shape])
         density = np.array([self.materials[k].density for k in self._p_material])
         speed = self._default_impact_speed(radius) if impact_speed is None else float(impact_speed)
-        return check_time_step(np.inf, self.materials, np.asarray(self._p_material), volume, radius, density * volume,
-                               [w["material"] for w in self.walls], speed, strict=False, quiet=True,
+        return check_time_step(np.inf, self.materials, np.asarray(self._p_material), self._wave_radius(None), radius,
+                               density * volume, [w["material"] for w in self.walls], speed, strict=False, quiet=True,
                                band=self._contact_band())
+
+    def _wave_radius(self, device) -> np.ndarray:
+        """Per particle: the smaller of the volume-equivalent radius and the radius of the largest
+        inscribed sphere (deepest SDF value), the size a shear wave crosses (Rayleigh time step)."""
+        per_shape = {}
+        for k in set(self._p_shape):
+            s = self.shapes[k]
+            r_eq = (3.0 * s.volume / (4.0 * math.pi)) ** (1.0 / 3.0)
+            per_shape[k] = min(r_eq, -float(s.sdf(device).values.min()))
+        return np.array([per_shape[k] for k in self._p_shape])
 
     def _contact_band(self) -> float:
         from .stability import contact_band
@@ -371,6 +380,7 @@ class SceneBuilder:
         node_offset = 0
         for k, shape in enumerate(self.shapes):
             if k in used_shapes:
+                shape.check_resolution(dev)
                 grid = shape.sdf(dev)
                 flat = np.asarray(grid.values, dtype=np.float32).ravel(order="F")
             else:  # registered but unused: no grid is built or uploaded

@@ -29,6 +29,8 @@ from .errors import InputError, MeshError
 DEFAULT_CELLS_ACROSS = 64
 #: SDF grid margin around the mesh's bounding box, in cells (>= 1 keeps trilinear stencils valid).
 SDF_MARGIN_CELLS = 2
+#: Fewest SDF cells across the thinnest part of a shape (twice its deepest inner distance).
+MIN_CELLS_ACROSS_THINNEST = 4
 
 
 @dataclass(frozen=True)
@@ -240,9 +242,21 @@ class Shape:
             half_cells = np.ceil(0.5 * (vmax - vmin) / self.dx - 1e-9).astype(np.int64) + SDF_MARGIN_CELLS
             dims = 2 * half_cells
             lo = 0.5 * (vmin + vmax) - (half_cells - 0.5) * self.dx
-            values = _build_sdf_grid(self.vertices, self.faces, lo, self.dx, dims, device)
+            values = _build_sdf_grid(self.vertices, self.faces, lo, self.dx, dims, device, self.name)
             self._sdf = SdfGrid(values=values, origin=lo, dx=self.dx)
         return self._sdf
+
+    def check_resolution(self, device=None) -> None:
+        """Refuse an SDF too coarse to simulate with: fewer than ``MIN_CELLS_ACROSS_THINNEST`` cells
+        across the shape's thinnest part (twice its deepest inner distance)."""
+        thickness = -2.0 * float(self.sdf(device).values.min())
+        if thickness < MIN_CELLS_ACROSS_THINNEST * self.dx:
+            raise InputError(
+                f"shape {self.name!r}: SDF spacing dx = {self.dx:.3g} m is too coarse for its thinnest part "
+                f"(about {thickness:.3g} m thick: {thickness / self.dx:.1f} cells, at least "
+                f"{MIN_CELLS_ACROSS_THINNEST} needed); use dx <= {thickness / MIN_CELLS_ACROSS_THINNEST:.3g} m "
+                "or a larger cells_across"
+            )
 
     def __repr__(self) -> str:
         return (
@@ -319,12 +333,16 @@ def _principal_axes(inertia: np.ndarray) -> np.ndarray:
     return vectors
 
 
-def _build_sdf_grid(vertices, faces, origin, dx, dims, device) -> np.ndarray:
-    """Exact signed distance to the mesh at every grid node, computed on ``device``; (nx, ny, nz)."""
+def _build_sdf_grid(vertices, faces, origin, dx, dims, device, name="mesh") -> np.ndarray:
+    """Exact signed distance to the mesh at every grid node, computed on ``device``; (nx, ny, nz).
+
+    Also checks, on every second node, that no point lies inside the mesh twice (winding number
+    2): a closed mesh whose parts overlap is refused, since its volume integrals count the overlap twice.
+    """
     import warp as wp
 
     from .devices import resolve_device
-    from .kernels.sdf import build_sdf_kernel
+    from .kernels.sdf import build_sdf_kernel, overlap_kernel
 
     dev = device if isinstance(device, wp.Device) else resolve_device(device)
     nx, ny, nz = (int(n) for n in dims)
@@ -342,4 +360,19 @@ def _build_sdf_grid(vertices, faces, origin, dx, dims, device) -> np.ndarray:
         outputs=[values],
         device=dev,
     )
+    stride = 2
+    count = wp.zeros(1, dtype=int, device=dev)
+    first = wp.zeros(1, dtype=wp.vec3, device=dev)
+    coarse = (-(-nx // stride)) * (-(-ny // stride)) * (-(-nz // stride))
+    wp.launch(overlap_kernel, dim=coarse,
+              inputs=[mesh.id, wp.vec3(*np.asarray(origin, dtype=np.float32)), float(dx), nx, ny, stride, max_dist],
+              outputs=[count, first], device=dev)
+    overlapping = int(count.numpy()[0])
+    if overlapping:
+        at = first.numpy()[0].round(6).tolist()
+        raise MeshError(
+            f"mesh {name!r} intersects itself: {overlapping} sampled points (e.g. {at}) lie inside it twice "
+            "(winding number 2), so parts of it overlap; join them with a boolean union (e.g. "
+            "trimesh.boolean.union) or repair the mesh"
+        )
     return values.numpy().reshape(nz, ny, nx).transpose(2, 1, 0).copy()

@@ -1,7 +1,8 @@
 """Time-step guidance from the physics, and the limits the simulator checks a run against.
 
 - Rayleigh time step of a particle (shear-wave transit): ``pi r sqrt(rho / G) / (0.1631 nu + 0.8766)``
-  with r the volume-equivalent radius (the smallest characteristic size for a compact shape);
+  with r the smaller of the volume-equivalent radius and the radius of the largest inscribed
+  sphere (so that needles, flakes and rings are judged by their thickness);
 - Hertz contact time of two particles meeting at speed v:
   ``t_c = 2.868 (m*^2 / (R* E*^2 v))^(1/5)``, taken for the scene's stiffest, lightest pair at the
   largest expected impact speed.
@@ -94,12 +95,14 @@ class TimeStepReport:
                 f" use dt <= {self.suggested:.3g} s, or pass impact_speed= if impacts are slower")
 
 
-def check_time_step(dt: float, materials: list[Material], particle_material: np.ndarray, volume: np.ndarray,
+def check_time_step(dt: float, materials: list[Material], particle_material: np.ndarray, wave_radius: np.ndarray,
                     radius: np.ndarray, mass: np.ndarray, wall_materials: list[int], impact_speed: float,
                     strict: bool, quiet: bool = False, band: float = math.inf) -> TimeStepReport:
-    """Compare ``dt`` with the Rayleigh and Hertz limits of the scene; warn (or raise if ``strict``)."""
-    r_eq = (3.0 * volume / (4.0 * math.pi)) ** (1.0 / 3.0)
-    rayleigh = min(rayleigh_time_step(materials[m], r) for m, r in zip(particle_material, r_eq))
+    """Compare ``dt`` with the Rayleigh and Hertz limits of the scene; warn (or raise if ``strict``).
+
+    ``wave_radius`` is the Rayleigh radius of each particle, ``radius`` its bounding radius.
+    """
+    rayleigh = min(rayleigh_time_step(materials[m], r) for m, r in zip(particle_material, wave_radius))
     # the shortest contact: lightest, smallest, stiffest particle against its own kind or a wall
     contact = math.inf
     overlap = 0.0

@@ -128,3 +128,25 @@ def test_bad_shape_parameters():
         Shape.icosphere(1.0, dx=1.0)
     with pytest.raises(sdfdem.InputError, match="does not exist"):
         Shape.from_file("/nonexistent/rock.obj")
+
+
+def test_self_intersecting_mesh_is_refused(device):
+    a = trimesh.creation.icosphere(subdivisions=2, radius=0.01)
+    b = trimesh.creation.icosphere(subdivisions=2, radius=0.01)
+    b.apply_translation([0.01, 0.0, 0.0])
+    both = trimesh.util.concatenate([a, b])  # closed, outward, but the two balls overlap
+    shape = Shape.from_trimesh(both, name="two_balls", cells_across=24)
+    with pytest.raises(MeshError, match="intersects itself"):
+        shape.sdf(device)
+
+
+def test_sdf_too_coarse_for_the_thinnest_part_is_refused(device):
+    mat = sdfdem.Material(2000.0, 1e7, 0.2)
+    for cells, refused in ((12, True), (64, False)):  # a flake 2 mm thick: dx = 1.7 mm, then 0.3 mm
+        b = sdfdem.SceneBuilder()
+        b.add_particle(Shape.ellipsoid(0.01, 0.01, 0.001, cells_across=cells), mat, position=(0, 0, 0))
+        if refused:
+            with pytest.raises(sdfdem.InputError, match="too coarse for its thinnest part"):
+                b.build(device, dt=1e-5)
+        else:
+            assert b.build(device, dt=1e-5).model.particle_count == 1

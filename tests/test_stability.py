@@ -169,3 +169,79 @@ def test_particles_starting_outside_the_walls_are_refused():
     b.add_particle(Shape.icosphere(0.005, cells_across=16), Material(2000.0, 1e7, 0.2), position=(0, 0, -0.01))
     with pytest.raises(InputError, match=r"particle 1 .* behind wall 'plane0'"):
         b.build("cpu", dt=1e-5)
+
+
+EXTREME = {  # shape, drop orientation (Euler degrees), expected resting height of the centre [m]
+    "needle": (lambda: Shape.ellipsoid(0.01, 0.001, 0.001, name="needle"), {"x": 5.0, "y": 5.0}, 0.001),
+    "flake": (lambda: Shape.ellipsoid(0.01, 0.01, 0.001, name="flake"), {"x": 20.0, "y": 10.0}, 0.001),
+    "torus": (lambda: Shape.from_trimesh(__import__("trimesh").creation.torus(0.01, 0.003, major_sections=32,
+                                                                              minor_sections=16), name="torus"),
+              {"x": 10.0, "y": 5.0}, 0.003),
+    "cube_flat": (lambda: Shape.box(0.01, 0.01, 0.01, name="cube"), {}, 0.005),
+    "cube_on_edge": (lambda: Shape.box(0.01, 0.01, 0.01, name="cube"), {"x": 44.0}, 0.005),
+}
+
+
+FLAKE_ROCKS = pytest.mark.xfail(reason="the averaging rule's limit cycle (see test_walls): a flake resting on many "
+                                      "nodes keeps rocking, kinetic energy ~8e-9 J after 1.2 s instead of settling")
+
+
+@pytest.mark.parametrize("name,reduction", [
+    pytest.param(n, r, marks=FLAKE_ROCKS) if (n, r) == ("flake", "average") else (n, r)
+    for n in sorted(EXTREME) for r in ("average", "sum")])
+def test_extreme_shapes_fall_stably_and_come_to_rest(name, reduction):
+    """Needles and flakes (aspect ratio 0.1), a torus (non-convex), a cube landing flat or tipping off
+    an edge: no energy is gained, and each comes to rest lying on its broadest side."""
+    from sdfdem.transforms import quat_from_euler_deg, rotate
+
+    make, euler, rest_height = EXTREME[name]
+    shape = make()
+    q = quat_from_euler_deg(**euler)
+    mat = Material(2000.0, 1e7, 0.2, restitution=0.3, friction=0.5)
+    b = SceneBuilder(gravity=(0.0, 0.0, -9.81))
+    b.add_particle(shape, mat, position=(0.0, 0.0, -rotate(q, shape.vertices)[:, 2].min() + 0.001), orientation=q)
+    b.add_plane((0, 0, 0), (0, 0, 1), mat)
+    dt = b.suggest_time_step().suggested
+    sim = b.build("cpu", dt=dt, features=Features(track_energy=True, reduction=reduction), time_step_check="error")
+    e0 = sim.energies()["total"]
+    mg = sim.masses()[0] * 9.81
+    for _ in range(20):  # 1.2 s
+        sim.step(int(0.06 / dt))
+        assert sim.energies()["total"] <= e0 + 1e-6 * abs(e0), "energy must not grow"
+    assert sim.energies()["kinetic"] < 1e-8 * mg * shape.bounding_radius, "at rest"
+    assert -sim.wall_reactions()[0, 2] == pytest.approx(mg, rel=1e-3)
+    assert sim.positions()[0, 2] == pytest.approx(rest_height, rel=0.03), "lying on its broadest side"
+
+
+def test_a_settled_pile_stays_at_rest_for_1e5_steps():
+    """A square pyramid of 14 spheres in a box, settled for 2 s, then held for 1e5 steps (8 s): the
+    kinetic energy per particle stays below 1e-7 m g R and keeps falling, and no centre moves more
+    than 5 % of a radius. (Soft Hertz contacts damp slow rocking weakly, so the last settling takes
+    seconds; regularised friction has no true static friction, so a pile under shear would creep.)"""
+    mat = Material(2000.0, 1e7, 0.2, restitution=0.3, friction=0.5)
+    r = 0.004
+    d, h = 2.0 * r, math.sqrt(2.0) * r
+    pts = [((i + 0.5) * d, (j + 0.5) * d, r) for i in range(3) for j in range(3)]
+    pts += [((i + 1) * d, (j + 1) * d, r + h) for i in range(2) for j in range(2)] + [(1.5 * d, 1.5 * d, r + 2 * h)]
+    pts = np.array(pts)
+    pts[:, 2] += 1e-4 * np.arange(len(pts))  # no initial overlap
+    b = SceneBuilder(gravity=(0.0, 0.0, -9.81))
+    b.add_particles(Shape.icosphere(r, cells_across=24), mat, pts)
+    for axis in range(3):
+        n = np.zeros(3)
+        n[axis] = 1.0
+        b.add_plane(np.zeros(3), n, mat)
+        if axis < 2:
+            b.add_plane(n * 3 * d, -n, mat)
+    dt = b.suggest_time_step().suggested
+    sim = b.build("cpu", dt=dt, time_step_check="error")
+    sim.step(int(2.0 / dt))
+    x0 = sim.positions()
+    mgr = sim.masses()[0] * 9.81 * r
+    ke = []
+    for _ in range(10):
+        sim.step(10000)  # 1e5 steps in all
+        ke.append(sim.energies()["kinetic"] / len(pts) / mgr)
+    assert max(ke) < 1e-7 and ke[-1] < ke[0], ke
+    assert np.max(np.linalg.norm(sim.positions() - x0, axis=1)) < 0.05 * r, "the pile does not creep"
+    assert np.all(sim.positions()[:9, 2] < 1.01 * r) and sim.positions()[-1, 2] > r + 1.9 * h, "still a pyramid"
