@@ -8,7 +8,7 @@ from sdfdem import Features, Material, SceneBuilder, Shape
 
 @pytest.mark.parametrize("axis", ["major", "middle"])
 def test_torque_free_asymmetric_body_conserves_energy_and_momentum(axis, device):
-    shape = Shape.box(0.03, 0.02, 0.01, cells_across=8)  # principal moments all different
+    shape = Shape.box(0.03, 0.02, 0.01, cells_across=32)  # principal moments all different
     inertia = shape.principal_inertia
     order = np.argsort(inertia)  # smallest, middle, largest moment
     spin = order[1] if axis == "middle" else order[2]
