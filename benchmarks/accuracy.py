@@ -28,8 +28,9 @@ import numpy as np
 import warp as wp
 
 from sdfdem.devices import quiet_warp, resolve_device
+from sdfdem.plotting import pyplot
 from sdfdem.runner import run_scene
-from sdfdem.scene import _platform, option_defaults, write_json
+from sdfdem.scene import platform_info, option_defaults, write_json
 from sdfdem.scenes import get_scene
 
 MODELS = {"node-average (paper)": {"reduction": "average", "contact_model": "node"},
@@ -100,7 +101,7 @@ def main(argv=None):
         for problem in ("pair", "plane"):
             ok = [r for r in rows if r["problem"] == problem and r["force_error"] < tol and r["time_error"] < tol]
             best[f"{problem}_within_{tol:.0%}"] = min(ok, key=lambda r: r["step_s"]) if ok else None
-    result = {"device_name": dev.name, "platform": _platform(dev), "warp": wp.config.version, "quick": args.quick,
+    result = {"device_name": dev.name, "platform": platform_info(dev), "warp": wp.config.version, "quick": args.quick,
               "rows": rows, "recommended": best,
               "command": "python -m benchmarks.accuracy " + " ".join(sys.argv[1:] if argv is None else argv)}
     os.makedirs(args.out, exist_ok=True)
@@ -134,10 +135,7 @@ def markdown(result) -> str:
 
 def _plot(result, path):
     try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = pyplot()
     except ImportError:
         return
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), dpi=120)

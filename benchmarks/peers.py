@@ -33,7 +33,7 @@ import warp as wp
 
 from sdfdem import Material, SceneBuilder, Shape
 from sdfdem.devices import quiet_warp, resolve_device
-from sdfdem.scene import _platform, write_json
+from sdfdem.scene import platform_info, write_json
 
 from .workloads import granular_pack
 
@@ -131,7 +131,7 @@ def main(argv=None):
     quiet_warp()
     dev = resolve_device(args.device)
     dt = 5e-5
-    result = {"device_name": dev.name, "platform": _platform(dev), "warp": wp.config.version,
+    result = {"device_name": dev.name, "platform": platform_info(dev), "warp": wp.config.version,
               "example_dem": [], "yade": [],
               "command": "python -m benchmarks.peers " + " ".join(sys.argv[1:] if argv is None else argv)}
     sizes = [1000] if args.quick else ([1000, 10000] if dev.is_cpu else [1000, 10000, 100000, 1000000])

@@ -21,7 +21,8 @@ import numpy as np
 import warp as wp
 
 from sdfdem.devices import quiet_warp, resolve_device
-from sdfdem.scene import _platform, write_json
+from sdfdem.plotting import pyplot
+from sdfdem.scene import platform_info, write_json
 
 from .workloads import granular_pack
 
@@ -148,7 +149,7 @@ def run_device(device: str, quick: bool, out: str) -> dict:
     dev = resolve_device(device)
     kind = "cpu" if dev.is_cpu else "cuda"
     sizes = SIZES[(kind, quick)]
-    result = {"device": dev.alias, "device_name": dev.name, "platform": _platform(dev), "warp": wp.config.version,
+    result = {"device": dev.alias, "device_name": dev.name, "platform": platform_info(dev), "warp": wp.config.version,
               "commit": _commit(), "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
               "quick": quick, "note": "Warp's CPU backend runs kernels on one thread" if dev.is_cpu else None,
               "workloads": {}, "features": {}, "scaling_slopes": {}}
@@ -212,10 +213,7 @@ def markdown(result: dict) -> str:
 
 def _plot(result, path):
     try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = pyplot()
     except ImportError:
         return
     fig, ax = plt.subplots(figsize=(6, 4), dpi=120)

@@ -21,7 +21,8 @@ import numpy as np
 import warp as wp
 
 from sdfdem.devices import quiet_warp
-from sdfdem.scene import _platform, write_json
+from sdfdem.plotting import pyplot
+from sdfdem.scene import platform_info, write_json
 from sdfdem.usd_output import UsdRecorder
 
 from .workloads import granular_pack
@@ -70,7 +71,7 @@ def main(argv=None):
     rss = np.array(rss)
     half = len(rss) // 2
     result = {
-        "device_name": sim.device.name, "platform": _platform(sim.device), "warp": wp.config.version,
+        "device_name": sim.device.name, "platform": platform_info(sim.device), "warp": wp.config.version,
         "particles": args.particles, "frames": args.frames, "every_steps": args.every,
         "frames_per_chunk": chunks, "stage_bytes": size,
         "step_time_s": plain_s / steps, "step_plus_output_time_s": output_s / steps,
@@ -84,11 +85,7 @@ def main(argv=None):
     tag = f"{tag}_every{args.every}"
     write_json(os.path.join(args.out, f"usd_memory_{tag}.json"), result)
     try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
+        plt = pyplot()
         fig, ax = plt.subplots(figsize=(6, 3.5), dpi=120)
         ax.plot(np.arange(len(rss)), rss)
         ax.set_xlabel("frames written")

@@ -82,3 +82,22 @@ def hertz_energy(depth: float, e_star: float, r_star: float) -> float:
 def pressure_energy(depth: float, e_star: float, r_star: float, area_weight: float) -> float:
     """Elastic energy of a node of the area model, A (2/3) E* d^(3/2) / (pi sqrt(R*)) [J]."""
     return area_weight * (2.0 / 3.0) * e_star * depth * wp.sqrt(depth / r_star) / wp.pi
+
+
+_ENERGY_CACHE = {}
+
+
+def make_contact_energy(area: bool):
+    """``@wp.func (depth, e_star, r_star, area_weight) -> float``: the elastic energy of one contact
+    point for the chosen contact model (Hertz per node, or the area model's pressure)."""
+    if area in _ENERGY_CACHE:
+        return _ENERGY_CACHE[area]
+
+    @wp.func
+    def contact_energy(depth: float, e_star: float, r_star: float, area_weight: float) -> float:
+        if wp.static(area):
+            return pressure_energy(depth, e_star, r_star, area_weight)
+        return hertz_energy(depth, e_star, r_star)
+
+    _ENERGY_CACHE[area] = contact_energy
+    return contact_energy

@@ -17,7 +17,7 @@ import functools
 
 import warp as wp
 
-from .contact_model import hertz_energy, make_contact_force, pressure_energy
+from .contact_model import make_contact_energy, make_contact_force
 from .sdf import sdf_sample
 
 wp.set_module_options({"enable_backward": False})
@@ -44,6 +44,7 @@ def make_narrow_phase_kernel(
     half comes from the other direction of the two-way sampling); see ``ContactModel.AREA``.
     """
     contact_force = make_contact_force(damping, friction, area)
+    contact_energy = make_contact_energy(area)
     chunk = int(nodes_per_item)
 
     @wp.kernel(enable_backward=False, module="unique", module_options={"enable_backward": False})
@@ -169,10 +170,7 @@ def make_narrow_phase_kernel(
                     t_a_sum = t_a_sum + wp.cross(arm_a, -force_b)
                     t_b_sum = t_b_sum + wp.cross(arm_b, force_b)
                 if wp.static(track_energy):
-                    if wp.static(area):
-                        e_sum = e_sum + pressure_energy(depth, e_star, r_star, area_weight)
-                    else:
-                        e_sum = e_sum + hertz_energy(depth, e_star, r_star)
+                    e_sum = e_sum + contact_energy(depth, e_star, r_star, area_weight)
                 if wp.static(track_depth):
                     wp.atomic_max(max_depth_out, 0, depth)
                 count = count + 1

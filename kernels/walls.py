@@ -20,7 +20,7 @@ import functools
 
 import warp as wp
 
-from .contact_model import hertz_energy, make_contact_force, pressure_energy
+from .contact_model import make_contact_energy, make_contact_force
 
 wp.set_module_options({"enable_backward": False})
 
@@ -77,6 +77,7 @@ def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxe
     """Kernel over particles: contacts of the particle's nodes with every wall near it, each wall's
     contact points averaged or summed (eq. 20) and added to the particle's force and torque."""
     contact_force = make_contact_force(damping, friction, area)
+    contact_energy = make_contact_energy(area)
 
     @wp.kernel(enable_backward=False, module="unique", module_options={"enable_backward": False})
     def wall_contacts(
@@ -172,10 +173,7 @@ def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxe
                 if wp.static(rotation):
                     t_sum = t_sum + wp.cross(arm, f)
                 if wp.static(track_energy):
-                    if wp.static(area):
-                        e_sum = e_sum + pressure_energy(depth, e_star, r, area_weight)
-                    else:
-                        e_sum = e_sum + hertz_energy(depth, e_star, r)
+                    e_sum = e_sum + contact_energy(depth, e_star, r, area_weight)
                 if wp.static(track_depth):
                     wp.atomic_max(max_depth_out, 0, depth)
                 count = count + 1

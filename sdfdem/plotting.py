@@ -7,7 +7,7 @@ import os
 import numpy as np
 
 
-def _pyplot():
+def pyplot():
     try:
         import matplotlib
     except ImportError as exc:
@@ -20,7 +20,7 @@ def _pyplot():
 
 def plot_collision_energy(metrics: dict, path: str) -> None:
     """Kinetic-energy curves of a collision run, like the paper's fig. 5."""
-    plt = _pyplot()
+    plt = pyplot()
     s = {k: np.asarray(v, dtype=float) for k, v in metrics["series"].items()}
     t = s["t"] * 1e3
     scale = 1e3  # J -> mJ
@@ -115,7 +115,7 @@ def plot_hopper(metrics: dict, path: str) -> None:
     """Three pictures from one hopper run: ``path`` (final side view with the fitted lines, like
     fig. 8(d)), ``*_strip.png`` (moments of the run, like fig. 7) and ``*_series.png`` (kinetic
     energy and retained count over time)."""
-    plt = _pyplot()
+    plt = pyplot()
     arrays = metrics.get("_arrays")
     if not arrays:
         raise ImportError("the run's .npz (snapshots) is missing; pictures need it")

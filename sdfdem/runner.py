@@ -19,7 +19,7 @@ import warp as wp
 from .checkpoint import CheckpointError, read_checkpoint, restore_checkpoint, save_checkpoint
 from .devices import resolve_device
 from .errors import InputError
-from .scene import Scene, _platform, write_json
+from .scene import Scene, platform_info, write_json
 
 
 def _progress_bar(total_steps: int, initial: int, enabled: bool):
@@ -192,7 +192,7 @@ def run_scene(scene: Scene, options: argparse.Namespace | None, *, device=None, 
         "steps_per_s": (done - (ckpt["meta"]["step_count"] if ckpt else 0)) / run_s if run_s > 0 else None,
         "resumed_from": ckpt["path"] if ckpt else None,
         "deterministic": bool(deterministic),
-        "platform": _platform(dev),
+        "platform": platform_info(dev),
     }
     if recorder is not None:
         metrics["usd"] = {"path": recorder.path, "frames": recorder.frames_written,

@@ -76,7 +76,7 @@ def option_defaults(scene: Scene, **overrides) -> argparse.Namespace:
     return options
 
 
-def _platform(dev) -> dict:
+def platform_info(dev) -> dict:
     import platform
 
     info = {"python": platform.python_version(), "machine": platform.machine(), "cpu": _cpu_name(),
