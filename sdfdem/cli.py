@@ -80,6 +80,10 @@ def main(argv: list[str] | None = None) -> int:
             from .scene import read_json
 
             metrics = read_json(args.json_path)
+            if "scene" not in metrics:
+                print(f"sdfdem: error: {args.json_path!r} is not the JSON of a scene run (sdfdem run ... --json)",
+                      file=sys.stderr)
+                return 2
             get_scene(metrics["scene"]).plot(metrics, args.png_path)
             print(f"wrote {args.png_path}")
             return 0
