@@ -8,6 +8,13 @@ errors are the worst over ``--seeds`` of them, the ratios their mean):
 ``plane``: one sphere hitting a plane at 0.08 m/s. Measured against Hertz: the contact time, the
 largest contact force and the largest overlap (rel. errors), and the restitution (1 expected).
 
+Static problems: ``ellipsoid_rest``: an ellipsoid (semi-axes 10, 7, 5 mm) held at a tilt (rotation
+off) settles under a weak gravity (1e-3 g, so the Hertz overlap is negligible) onto a plane; its
+centre height must be the exact support height sqrt(n^T M n), M = R diag(a^2, b^2, c^2) R^T, and
+the floor must carry m g (under so light a load every model rests on the lowest node, so this
+measures the faceting of the mesh). ``ellipsoid_pair``: two ellipsoids pressed together at a fixed pose; the
+contact force (magnitude and direction) against the finest setting (icosphere level 6, area model).
+
 Sweeps: surface nodes (icosphere levels 2-6: 162 to 40962 nodes) for each contact model (the
 paper's per-node Hertz averaged, the same summed, and the area-weighted pressure model); the SDF
 spacing (cells across the sphere) and the time step for the area model. Each setting's cost is the
@@ -73,16 +80,76 @@ def one_case(device, problem, model, level, cells, dt, seed):
             "time_ratio": m["contact_time_over_hertz"], "step_s": step_s, "sdf_bytes": shape.sdf().nbytes}
 
 
+def ellipsoid_rest(device, level, model) -> dict:
+    """Resting height of a tilted ellipsoid on a plane against the exact support height."""
+    from sdfdem import Features, Material, SceneBuilder, Shape
+    from sdfdem.transforms import quat_from_euler_deg, quat_to_matrix
+
+    a, b, c = 0.010, 0.007, 0.005
+    q = quat_from_euler_deg(x=30.0, y=20.0)
+    rot = quat_to_matrix(q)
+    n = np.array([0.0, 0.0, 1.0])
+    exact = float(np.sqrt(n @ rot @ np.diag([a * a, b * b, c * c]) @ rot.T @ n))
+    shape = Shape.ellipsoid(a, b, c, subdivisions=level)
+    mat = Material(2000.0, 1e7, 0.2, restitution=0.3, friction=0.5)
+    g = 9.81e-3
+    bld = SceneBuilder(gravity=(0.0, 0.0, -g))
+    bld.add_particle(shape, mat, position=(0.0, 0.0, exact + 2e-5), orientation=q)
+    bld.add_plane((0, 0, 0), (0, 0, 1), mat)
+    sim = bld.build(device, dt=5e-5, features=Features(rotation=False, **MODELS[model]), time_step_check="off")
+    sim.step(20000)  # 1 s
+    height = float(sim.positions()[0, 2])
+    force = float(-sim.wall_reactions()[0, 2])
+    mg = float(sim.masses()[0] * g)
+    return {"problem": "ellipsoid_rest", "model": model, "level": level, "nodes": shape.node_count,
+            "height_error": abs(height - exact) / exact, "force_error": abs(force / mg - 1.0), "exact_height": exact,
+            "height": height}
+
+
+def ellipsoid_pair_force(device, level, model) -> np.ndarray:
+    """Initial contact force between two ellipsoids at a fixed pose (overlap about 3 % of c)."""
+    from sdfdem import Features, Material, SceneBuilder, Shape
+    from sdfdem.transforms import quat_from_euler_deg
+
+    a, b, c = 0.010, 0.007, 0.005
+    shape = Shape.ellipsoid(a, b, c, subdivisions=level)
+    mat = Material(2000.0, 1e7, 0.2)
+    bld = SceneBuilder()
+    bld.add_particle(shape, mat, position=(0.0, 0.0, 0.0), orientation=quat_from_euler_deg(x=15.0, y=25.0))
+    bld.add_particle(shape, mat, position=(0.0021, 0.0013, 0.0106), orientation=quat_from_euler_deg(x=-20.0, z=40.0))
+    sim = bld.build(device, dt=1e-6, features=Features(**MODELS[model]), time_step_check="off")
+    return sim.forces()[1]
+
+
+def static_rows(device, levels) -> list[dict]:
+    # every model rests on the lowest node under so light a load: the resting height measures the
+    # faceting of the mesh (vertices on the ellipsoid, support points between them), not the model
+    rows = [ellipsoid_rest(device, level, "node-average (paper)") for level in levels]
+    reference = ellipsoid_pair_force(device, 6, "area")
+    for model in MODELS:
+        for level in levels:
+            f = ellipsoid_pair_force(device, level, model)
+            cos = float(np.dot(f, reference) / (np.linalg.norm(f) * np.linalg.norm(reference)))
+            rows.append({"problem": "ellipsoid_pair", "model": model, "level": level, "nodes": 10 * 4**level + 2,
+                         "force_error": float(np.linalg.norm(f) / np.linalg.norm(reference) - 1.0),
+                         "direction_error_deg": float(np.degrees(np.arccos(min(1.0, cos)))),
+                         "reference_force": reference.tolist()})
+    return rows
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--device", default="cpu")
     p.add_argument("--quick", action="store_true")
     p.add_argument("--out", default="benchmarks/results/accuracy")
     p.add_argument("--seeds", type=int, default=4, help="random orientations per setting")
+    p.add_argument("--static", action="store_true", help="only the static ellipsoid problems (own result file)")
     args = p.parse_args(argv)
     quiet_warp()
     dev = resolve_device(args.device)
     levels = [2, 3, 4] if args.quick else [2, 3, 4, 5, 6]
+    if args.static:
+        return static_main(dev, levels, args)
     rows = []
     for problem in ("pair", "plane"):
         for model in MODELS:
@@ -112,6 +179,32 @@ def main(argv=None):
     _plot(result, os.path.join(args.out, f"accuracy_{tag}.png"))
     print(markdown(result))
     return result
+
+
+def static_main(dev, levels, args) -> dict:
+    result = {"device_name": dev.name, "platform": platform_info(dev), "warp": wp.config.version,
+              "static": static_rows(dev, [lv for lv in levels if lv < 6]),
+              "command": "python -m benchmarks.accuracy " + " ".join(sys.argv[1:])}
+    os.makedirs(args.out, exist_ok=True)
+    tag = "cpu" if dev.is_cpu else "cuda"
+    write_json(os.path.join(args.out, f"accuracy_static_{tag}.json"), result)
+    text = static_markdown(result)
+    with open(os.path.join(args.out, f"accuracy_static_{tag}.md"), "w") as f:
+        f.write(text)
+    print(text)
+    return result
+
+
+def static_markdown(result) -> str:
+    lines = [f"## Static problems, {result['device_name']} ({result['platform']['cpu']}), Warp {result['warp']}", "",
+             "ellipsoid_rest: relative error of the resting height against the exact support height, and of the "
+             "floor force against m g. ellipsoid_pair: error of the contact force's magnitude and direction against "
+             "the finest setting (area model, icosphere level 6: 40962 nodes).", "",
+             "| problem | model | nodes | height err | force err | direction err [deg] |", "|---|---|---|---|---|---|"]
+    for r in result["static"]:
+        lines.append(f"| {r['problem']} | {r['model']} | {r['nodes']} | {r.get('height_error', float('nan')):.2e} | "
+                     f"{r['force_error']:+.3e} | {r.get('direction_error_deg', float('nan')):.2f} |")
+    return "\n".join(lines) + "\n"
 
 
 def markdown(result) -> str:
