@@ -119,6 +119,7 @@ def make_narrow_phase_kernel(
             t_a_sum = wp.vec3(0.0)
             t_b_sum = wp.vec3(0.0)
             e_sum = float(0.0)
+            depth_max = float(0.0)
             count = int(0)
             for node in range(first_node, last_node):
                 rel = d_ab + wp.quat_rotate(q_b, node_position[nodes_b + node])
@@ -172,10 +173,12 @@ def make_narrow_phase_kernel(
                 if wp.static(track_energy):
                     e_sum = e_sum + contact_energy(depth, e_star, r_star, area_weight)
                 if wp.static(track_depth):
-                    wp.atomic_max(max_depth_out, 0, depth)
+                    depth_max = wp.max(depth_max, depth)
                 count = count + 1
             if count == 0:
                 continue
+            if wp.static(track_depth):
+                wp.atomic_max(max_depth_out, 0, depth_max)
             if a == ij[0]:  # B = j: f_sum is the force on j
                 wp.atomic_add(pair_force_out, p, f_sum)
                 if wp.static(rotation):

@@ -147,6 +147,7 @@ def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxe
             f_sum = wp.vec3(0.0)
             t_sum = wp.vec3(0.0)
             e_sum = float(0.0)
+            depth_max = float(0.0)
             count = int(0)
             for k in range(nodes):
                 node_arm = wp.quat_rotate(q, node_position[first + k])  # node - particle centre
@@ -175,10 +176,12 @@ def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxe
                 if wp.static(track_energy):
                     e_sum = e_sum + contact_energy(depth, e_star, r, area_weight)
                 if wp.static(track_depth):
-                    wp.atomic_max(max_depth_out, 0, depth)
+                    depth_max = wp.max(depth_max, depth)
                 count = count + 1
             if count == 0:
                 continue
+            if wp.static(track_depth):
+                wp.atomic_max(max_depth_out, 0, depth_max)
             scale = float(1.0)
             if wp.static(average):
                 scale = 1.0 / float(count)
