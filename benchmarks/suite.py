@@ -22,6 +22,7 @@ import warp as wp
 
 from sdfdem.devices import quiet_warp, resolve_device
 from sdfdem.plotting import pyplot
+from sdfdem.runner import set_deterministic
 from sdfdem.scene import platform_info, write_json
 
 from .workloads import granular_pack
@@ -177,6 +178,14 @@ def run_device(device: str, quick: bool, out: str) -> dict:
                     settle=100, require_pairs=label != "no gravity")
         result["features"][label] = r
         print(f"{dev.name} features '{label}' N={n_feat}: {r['step_s'] * 1e3:.3f} ms/step", flush=True)
+    # the cost of run-to-run deterministic atomics (Warp's deterministic mode; CUDA only changes)
+    set_deterministic(True)
+    try:
+        r = measure(lambda: granular_pack(n_feat, "sphere", spacing=1.001, jitter=0.0), dev, target_s=target, settle=100)
+    finally:
+        set_deterministic(False)
+    result["features"]["deterministic"] = r
+    print(f"{dev.name} features 'deterministic' N={n_feat}: {r['step_s'] * 1e3:.3f} ms/step", flush=True)
     os.makedirs(out, exist_ok=True)
     tag = f"{kind}{'_quick' if quick else ''}"
     write_json(os.path.join(out, f"suite_{tag}.json"), result)

@@ -34,11 +34,28 @@ def _progress_bar(total_steps: int, initial: int, enabled: bool):
 
 
 def set_deterministic(enabled: bool) -> None:
-    """Warp's run-to-run deterministic atomics (CUDA) for kernels compiled from now on."""
-    if enabled:
-        if not hasattr(wp, "DeterministicMode"):
-            raise InputError(f"deterministic mode needs warp-lang with wp.DeterministicMode (this is {wp.config.version})")
-        wp.config.deterministic = wp.DeterministicMode.RUN_TO_RUN
+    """Switch Warp's run-to-run deterministic atomics (CUDA) on or off for every sdfdem kernel.
+
+    Warp reads ``wp.config.deterministic`` when a module is created, so the modules imported
+    already (broad phase, health, SDF) get the option set directly and the cached kernel
+    factories are cleared: the next build compiles its kernels in the requested mode.
+    """
+    if enabled and not hasattr(wp, "DeterministicMode"):
+        raise InputError(f"deterministic mode needs warp-lang >= 1.15 (wp.DeterministicMode); this is "
+                         f"{wp.config.version}: upgrade warp-lang or run without --deterministic")
+    if not hasattr(wp, "DeterministicMode"):
+        return
+    mode = wp.DeterministicMode.RUN_TO_RUN if enabled else wp.DeterministicMode.NOT_GUARANTEED
+    if wp.config.deterministic == mode:
+        return
+    wp.config.deterministic = mode
+    from .kernels import broad_phase, health, integrate, narrow_phase, pair_reduce, sdf, walls
+
+    for module in (broad_phase, health, sdf):
+        wp.set_module_options({"deterministic": mode}, module=module.__name__)
+    for factory in (integrate.make_integrate_kernels, narrow_phase.make_narrow_phase_kernel,
+                    pair_reduce.make_pair_reduce_kernel, walls.make_wall_contact_kernel):
+        factory.cache_clear()
 
 
 def run_scene(scene: Scene, options: argparse.Namespace | None, *, device=None, steps: int | None = None,
@@ -66,12 +83,12 @@ def run_scene(scene: Scene, options: argparse.Namespace | None, *, device=None, 
         resume: continue the run saved in this checkpoint (its options, run length and USD stage).
         deterministic: Warp's deterministic atomics (bit-identical CUDA runs; the CPU always is).
     """
-    set_deterministic(deterministic)
     dev = resolve_device(device)
     ckpt = None
     if resume:
         ckpt = read_checkpoint(resume)
         meta = ckpt["meta"]
+        deterministic = deterministic or bool(meta.get("deterministic", False))  # a resumed run keeps its mode
         if meta.get("scene") != scene.name:
             raise CheckpointError(f"checkpoint {resume!r} is of scene {meta.get('scene')!r}, not {scene.name!r}")
         options = argparse.Namespace(**meta["options"])
@@ -83,6 +100,7 @@ def run_scene(scene: Scene, options: argparse.Namespace | None, *, device=None, 
         checkpoint_every_steps = checkpoint_every_steps or meta.get("checkpoint_every_steps")
     if options is None:
         raise InputError("run_scene needs the scene's options (or resume=CHECKPOINT)")
+    set_deterministic(deterministic)
     t0 = time.perf_counter()
     sim = scene.build(options, dev)
     if ckpt is not None:
@@ -128,6 +146,7 @@ def run_scene(scene: Scene, options: argparse.Namespace | None, *, device=None, 
             recorder.flush()  # the output cursor then sits on a chunk boundary
         scene_state, scene_arrays = scene.state_dict()
         meta = {"scene": scene.name, "options": vars(options), "total_steps": steps, "stop_early": stop_early,
+                "deterministic": bool(deterministic),
                 "scene_state": scene_state, "checkpoint_every_steps": checkpoint_every_steps,
                 "usd": recorder.state_dict() if recorder is not None else None}
         save_checkpoint(checkpoint_path, sim, meta=meta, arrays=scene_arrays)

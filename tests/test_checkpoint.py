@@ -15,8 +15,13 @@ import sdfdem.checkpoint as ck
 from sdfdem.scene import read_json
 from sdfdem.usd_output import usd_info
 
-HOPPER = ["run", "hopper", "--device", "cpu", "--quiet", "--scale", "0.15", "--particles", "60", "--duration", "0.6",
-          "--min-settle-time", "0.2", "--max-settle-time", "0.3", "--sample-every", "0.01"]
+SMALL_HOPPER = ["--quiet", "--scale", "0.15", "--particles", "60", "--duration", "0.6", "--min-settle-time", "0.2",
+                "--max-settle-time", "0.3", "--sample-every", "0.01"]
+
+
+def hopper_args(device):
+    """A small hopper run; on CUDA in deterministic mode (the CPU is deterministic by default)."""
+    return ["run", "hopper", "--device", device, *SMALL_HOPPER] + (["--deterministic"] if device != "cpu" else [])
 
 
 def cli(*args, cwd):
@@ -24,7 +29,8 @@ def cli(*args, cwd):
                           timeout=900)
 
 
-def test_killed_run_resumes_to_the_bit_identical_final_state(tmp_path):
+def test_killed_run_resumes_to_the_bit_identical_final_state(tmp_path, device):
+    HOPPER = hopper_args(device)
     full = cli(*HOPPER, "--json", "full.json", "--usd", "full.usda", "--usd-every", "400", cwd=tmp_path)
     assert full.returncode == 0, full.stderr
     # the same run, checkpointing every 1000 steps, killed with SIGKILL once it is past step 5000
@@ -49,8 +55,8 @@ def test_killed_run_resumes_to_the_bit_identical_final_state(tmp_path):
     assert killed_at is not None and killed_at < 12000, "the child must be killed mid-run"
     assert child.returncode == -signal.SIGKILL
     assert not (tmp_path / "part.json").exists(), "the killed run never finished"
-    resumed = cli("run", "hopper", "--device", "cpu", "--quiet", "--resume", "ck.npz", "--json", "part.json",
-                  cwd=tmp_path)
+    resumed = cli("run", "hopper", "--device", device, "--quiet", "--resume", "ck.npz", "--json", "part.json",
+                  cwd=tmp_path)  # the checkpoint carries the deterministic mode
     assert resumed.returncode == 0, resumed.stderr
     a, b = read_json(str(tmp_path / "full.json")), read_json(str(tmp_path / "part.json"))
     assert b["resumed_from"] and b["steps"] == a["steps"] == 12000
@@ -68,6 +74,17 @@ def test_killed_run_resumes_to_the_bit_identical_final_state(tmp_path):
     pb = UsdGeom.PointInstancer(sb.GetPrimAtPath("/World/Particles"))
     for t in (0.0, 15.0, 30.0):
         assert np.array_equal(np.array(pa.GetPositionsAttr().Get(t)), np.array(pb.GetPositionsAttr().Get(t)))
+
+
+def test_two_deterministic_cuda_hopper_runs_are_bit_identical(tmp_path, cuda_device):
+    for k in (1, 2):
+        out = cli(*hopper_args(cuda_device), "--json", f"run{k}.json", cwd=tmp_path)
+        assert out.returncode == 0, out.stderr
+    a, b = read_json(str(tmp_path / "run1.json")), read_json(str(tmp_path / "run2.json"))
+    assert a["deterministic"] and a["steps"] == b["steps"] > 0
+    for key in ("final_positions", "final_orientations", "final_velocities", "final_angular_velocities"):
+        assert np.array_equal(a["_arrays"][key], b["_arrays"][key]), key
+    assert a["series"] == b["series"]
 
 
 def _small_run(tmp_path, name="ck.npz", every=50, steps=200):

@@ -28,10 +28,10 @@ def drop_scene(youngs, speed=0.5, radius=0.005, density=2500.0):
 
 
 @pytest.mark.parametrize("youngs", [1e7, 1e9, 2e11])
-def test_stiff_materials_are_stable_with_the_suggested_time_step(youngs):
+def test_stiff_materials_are_stable_with_the_suggested_time_step(youngs, device):
     b = drop_scene(youngs)
     dt = b.suggest_time_step().suggested
-    sim = b.build("cpu", dt=dt, time_step_check="error")
+    sim = b.build(device, dt=dt, time_step_check="error")
     e0 = sim.energies()["total"]
     peak = e0
     for _ in range(20):
@@ -43,13 +43,13 @@ def test_stiff_materials_are_stable_with_the_suggested_time_step(youngs):
 
 
 @pytest.mark.parametrize("youngs", [1e7, 2e11])
-def test_a_time_step_ten_times_too_large_is_refused_or_warned_never_nan(youngs):
+def test_a_time_step_ten_times_too_large_is_refused_or_warned_never_nan(youngs, device):
     b = drop_scene(youngs, speed=2.0)
     dt = 10.0 * b.suggest_time_step().suggested
     with pytest.raises(InputError, match=r"exceeds the guidance.*use dt <= "):
-        b.build("cpu", dt=dt, time_step_check="error")
+        b.build(device, dt=dt, time_step_check="error")
     with pytest.warns(TimeStepWarning, match="Rayleigh time step"):
-        sim = b.build("cpu", dt=dt)
+        sim = b.build(device, dt=dt)
     try:
         sim.step(int(0.02 / dt) + 1)
     except SimulationError as exc:  # stopped by the health check, state rolled back
@@ -57,7 +57,7 @@ def test_a_time_step_ten_times_too_large_is_refused_or_warned_never_nan(youngs):
     assert np.all(np.isfinite(sim.positions())) and np.all(np.isfinite(sim.velocities()))
 
 
-def test_high_speed_impact_does_not_tunnel_through_a_wall_or_a_particle():
+def test_high_speed_impact_does_not_tunnel_through_a_wall_or_a_particle(device):
     """At 30 m/s the paper's soft material (E = 0.01 GPa) would overlap more than the radius by
     Hertz theory: the set-up says so. A wall still stops the particle (its normal never flips), and
     a stiff enough pair (E = 10 GPa) bounces off each other instead of passing through."""
@@ -70,7 +70,7 @@ def test_high_speed_impact_does_not_tunnel_through_a_wall_or_a_particle():
     b.add_plane((0, 0, -0.01), (0, 0, 1), soft)
     dt = b.suggest_time_step().suggested
     with pytest.warns(SoftContactWarning, match="would overlap up to"):
-        sim = b.build("cpu", dt=dt, time_step_check="error")
+        sim = b.build(device, dt=dt, time_step_check="error")
     sim.step(int(2.5e-3 / dt))
     assert sim.positions()[0, 2] > -0.01 and sim.velocities()[0, 2] > 10.0, "it bounced off the floor"
     stiff = Material(2000.0, 1e10, 0.2, restitution=0.8)
@@ -80,14 +80,14 @@ def test_high_speed_impact_does_not_tunnel_through_a_wall_or_a_particle():
     dt = b.suggest_time_step().suggested
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # neither a soft-contact nor a tunnelling warning
-        sim = b.build("cpu", dt=dt, time_step_check="error")
+        sim = b.build(device, dt=dt, time_step_check="error")
         sim.step(int(2.5e-3 / dt))
     x, v = sim.positions(), sim.velocities()
     assert x[0, 0] > x[1, 0] and v[0, 0] > 20.0 > -20.0 > v[1, 0], "the two spheres bounced off each other"
 
 
 @pytest.mark.parametrize("ratio_kind", ["mass", "size"])
-def test_extreme_mass_or_size_ratio_conserves_momentum(ratio_kind):
+def test_extreme_mass_or_size_ratio_conserves_momentum(ratio_kind, device):
     light = Material(2.0, 1e7, 0.2)
     heavy = Material(2000.0, 1e7, 0.2)
     b = SceneBuilder()
@@ -101,7 +101,7 @@ def test_extreme_mass_or_size_ratio_conserves_momentum(ratio_kind):
                    velocity=(0.5, 0.0, 0.0))
     b.add_particle(Shape.icosphere(r2, cells_across=32), m2, position=(r2, 0.0, 0.0))
     dt = b.suggest_time_step().suggested
-    sim = b.build("cpu", dt=dt, time_step_check="error", features=Features(track_max_depth=True))
+    sim = b.build(device, dt=dt, time_step_check="error", features=Features(track_max_depth=True))
     mass = sim.masses()
     p0 = (mass[:, None] * sim.velocities()).sum(0)
     e0 = sim.energies()["kinetic"]
@@ -113,7 +113,7 @@ def test_extreme_mass_or_size_ratio_conserves_momentum(ratio_kind):
     assert sim.velocities()[0, 0] < 0.5, "the small one bounced"
 
 
-def test_deep_initial_overlap_separates_within_an_energy_bound():
+def test_deep_initial_overlap_separates_within_an_energy_bound(device):
     """Two spheres placed 50 % overlapping: pushed apart, and the kinetic energy they leave with is at
     most the elastic energy stored at the start (nothing is created)."""
     mat = Material(2000.0, 1e7, 0.2, restitution=0.5)
@@ -123,7 +123,7 @@ def test_deep_initial_overlap_separates_within_an_energy_bound():
     b.add_particle(s, mat, position=(-0.5 * r, 0.0, 0.0))
     b.add_particle(s, mat, position=(0.5 * r, 0.0, 0.0))
     dt = b.suggest_time_step().suggested
-    sim = b.build("cpu", dt=dt, features=Features(track_energy=True), time_step_check="error")
+    sim = b.build(device, dt=dt, features=Features(track_energy=True), time_step_check="error")
     stored = sim.energies()["elastic"]
     assert stored > 0.0
     sim.step(int(0.02 / dt))
@@ -132,7 +132,7 @@ def test_deep_initial_overlap_separates_within_an_energy_bound():
     assert sim.energies()["kinetic"] <= 1.05 * stored, "no explosion of energy beyond what was stored"
 
 
-def test_scene_far_from_the_origin_matches_the_scene_at_the_origin():
+def test_scene_far_from_the_origin_matches_the_scene_at_the_origin(device):
     """A scene offset by 1 km gives the same relative motion: centres are float64 and pair geometry
     is computed relative to one centre."""
     results = []
@@ -144,16 +144,16 @@ def test_scene_far_from_the_origin_matches_the_scene_at_the_origin():
         b.add_particle(s, mat, position=o + (0.0, 0.0, 0.0052), velocity=(0.05, 0.0, 0.0))
         b.add_particle(s, mat, position=o + (0.0101, 0.0, 0.0051), velocity=(-0.05, 0.0, 0.0))
         b.add_plane(o, (0, 0, 1), mat)
-        sim = b.build("cpu", dt=2e-5)
+        sim = b.build(device, dt=2e-5)
         sim.step(5000)
         results.append((sim.positions() - o, sim.velocities()))
     assert np.allclose(results[0][0], results[1][0], atol=1e-7)
     assert np.allclose(results[0][1], results[1][1], atol=1e-5)
 
 
-def test_health_check_stops_a_run_that_goes_non_finite_and_rolls_back():
+def test_health_check_stops_a_run_that_goes_non_finite_and_rolls_back(device):
     b = drop_scene(1e7)
-    sim = b.build("cpu", dt=1e-5, check_interval=50)
+    sim = b.build(device, dt=1e-5, check_interval=50)
     sim.step(50)
     good = sim.positions()
     v = sim.state.velocity.numpy()
@@ -164,11 +164,11 @@ def test_health_check_stops_a_run_that_goes_non_finite_and_rolls_back():
     assert sim.step_count == 50 and np.array_equal(sim.positions(), good)
 
 
-def test_particles_starting_outside_the_walls_are_refused():
+def test_particles_starting_outside_the_walls_are_refused(device):
     b = drop_scene(1e7)
     b.add_particle(Shape.icosphere(0.005, cells_across=16), Material(2000.0, 1e7, 0.2), position=(0, 0, -0.01))
     with pytest.raises(InputError, match=r"particle 1 .* behind wall 'plane0'"):
-        b.build("cpu", dt=1e-5)
+        b.build(device, dt=1e-5)
 
 
 EXTREME = {  # shape, drop orientation (Euler degrees), expected resting height of the centre [m]
@@ -189,7 +189,7 @@ FLAKE_ROCKS = pytest.mark.xfail(reason="the averaging rule's limit cycle (see te
 @pytest.mark.parametrize("name,reduction", [
     pytest.param(n, r, marks=FLAKE_ROCKS) if (n, r) == ("flake", "average") else (n, r)
     for n in sorted(EXTREME) for r in ("average", "sum")])
-def test_extreme_shapes_fall_stably_and_come_to_rest(name, reduction):
+def test_extreme_shapes_fall_stably_and_come_to_rest(name, reduction, device):
     """Needles and flakes (aspect ratio 0.1), a torus (non-convex), a cube landing flat or tipping off
     an edge: no energy is gained, and each comes to rest lying on its broadest side."""
     from sdfdem.transforms import quat_from_euler_deg, rotate
@@ -202,7 +202,7 @@ def test_extreme_shapes_fall_stably_and_come_to_rest(name, reduction):
     b.add_particle(shape, mat, position=(0.0, 0.0, -rotate(q, shape.vertices)[:, 2].min() + 0.001), orientation=q)
     b.add_plane((0, 0, 0), (0, 0, 1), mat)
     dt = b.suggest_time_step().suggested
-    sim = b.build("cpu", dt=dt, features=Features(track_energy=True, reduction=reduction), time_step_check="error")
+    sim = b.build(device, dt=dt, features=Features(track_energy=True, reduction=reduction), time_step_check="error")
     e0 = sim.energies()["total"]
     mg = sim.masses()[0] * 9.81
     for _ in range(20):  # 1.2 s
@@ -213,7 +213,7 @@ def test_extreme_shapes_fall_stably_and_come_to_rest(name, reduction):
     assert sim.positions()[0, 2] == pytest.approx(rest_height, rel=0.03), "lying on its broadest side"
 
 
-def test_a_settled_pile_stays_at_rest_for_1e5_steps():
+def test_a_settled_pile_stays_at_rest_for_1e5_steps(device):
     """A square pyramid of 14 spheres in a box, settled for 2 s, then held for 1e5 steps (8 s): the
     kinetic energy per particle stays below 1e-7 m g R and keeps falling, and no centre moves more
     than 5 % of a radius. (Soft Hertz contacts damp slow rocking weakly, so the last settling takes
@@ -234,7 +234,7 @@ def test_a_settled_pile_stays_at_rest_for_1e5_steps():
         if axis < 2:
             b.add_plane(n * 3 * d, -n, mat)
     dt = b.suggest_time_step().suggested
-    sim = b.build("cpu", dt=dt, time_step_check="error")
+    sim = b.build(device, dt=dt, time_step_check="error")
     sim.step(int(2.0 / dt))
     x0 = sim.positions()
     mgr = sim.masses()[0] * 9.81 * r
