@@ -155,20 +155,13 @@ def run_device(device: str, quick: bool, out: str) -> dict:
               "quick": quick, "note": "Warp's CPU backend runs kernels on one thread" if dev.is_cpu else None,
               "workloads": {}, "features": {}, "scaling_slopes": {}}
     target = 0.5 if quick else 2.0
-    for kind_shape in ("sphere", "ellipsoid", "rock"):
-        rows = []
-        for n in sizes:
-            rows.append(measure(lambda: granular_pack(n, kind_shape, spacing=1.001, jitter=0.0), dev, target_s=target,
-                                settle=100 if quick else 400))
-            print(f"{dev.name} pack {kind_shape} N={n}: {rows[-1]['steps_per_s']:.1f} steps/s, "
-                  f"{rows[-1]['particle_steps_per_s']:.3g} particle-steps/s, {rows[-1]['contacts_per_particle']:.2f} "
-                  "contacts/particle", flush=True)
-        result["workloads"][f"pack_{kind_shape}"] = rows
-        result["scaling_slopes"][f"pack_{kind_shape}"] = _fit_slope([r["particles"] for r in rows],
-                                                                    [r["step_s"] for r in rows])
-    n_gas = sizes[-1]
-    result["workloads"]["gas_sphere"] = [measure(lambda: granular_pack(n_gas, "sphere", gas=True, gravity=False),
-                                                 dev, target_s=target, settle=20, require_pairs=False)]
+    os.makedirs(out, exist_ok=True)
+    tag = f"{kind}{'_quick' if quick else ''}"
+
+    def save(partial=True):  # after every measurement: a run cut short keeps what it measured
+        result["partial"] = partial
+        write_json(os.path.join(out, f"suite_{tag}.json"), result)
+
     # the cost of each feature: the same pack with one feature off at a time
     n_feat = sizes[-1] if quick else sizes[min(1, len(sizes) - 1)]
     variants = {"all on": {}, "no friction": {"friction": False}, "no damping": {"damping": False},
@@ -177,18 +170,36 @@ def run_device(device: str, quick: bool, out: str) -> dict:
         r = measure(lambda: granular_pack(n_feat, "sphere", spacing=1.001, jitter=0.0, **kw), dev, target_s=target,
                     settle=100, require_pairs=label != "no gravity")
         result["features"][label] = r
+        save()
         print(f"{dev.name} features '{label}' N={n_feat}: {r['step_s'] * 1e3:.3f} ms/step", flush=True)
     # the cost of run-to-run deterministic atomics (Warp's deterministic mode; CUDA only changes)
     set_deterministic(True)
     try:
         r = measure(lambda: granular_pack(n_feat, "sphere", spacing=1.001, jitter=0.0), dev, target_s=target, settle=100)
+        print(f"{dev.name} features 'deterministic' N={n_feat}: {r['step_s'] * 1e3:.3f} ms/step", flush=True)
+    except Exception as exc:  # recorded, not hidden: the rest of the suite still runs
+        r = {"error": f"{type(exc).__name__}: {exc}"}
+        print(f"{dev.name} features 'deterministic' failed: {r['error']}", flush=True)
     finally:
         set_deterministic(False)
     result["features"]["deterministic"] = r
-    print(f"{dev.name} features 'deterministic' N={n_feat}: {r['step_s'] * 1e3:.3f} ms/step", flush=True)
-    os.makedirs(out, exist_ok=True)
-    tag = f"{kind}{'_quick' if quick else ''}"
-    write_json(os.path.join(out, f"suite_{tag}.json"), result)
+    save()
+    for kind_shape in ("sphere", "ellipsoid", "rock"):
+        rows = []
+        for n in sizes:
+            rows.append(measure(lambda: granular_pack(n, kind_shape, spacing=1.001, jitter=0.0), dev, target_s=target,
+                                settle=100 if quick else 400))
+            print(f"{dev.name} pack {kind_shape} N={n}: {rows[-1]['steps_per_s']:.1f} steps/s, "
+                  f"{rows[-1]['particle_steps_per_s']:.3g} particle-steps/s, {rows[-1]['contacts_per_particle']:.2f} "
+                  "contacts/particle", flush=True)
+            result["workloads"][f"pack_{kind_shape}"] = rows
+            save()
+        result["scaling_slopes"][f"pack_{kind_shape}"] = _fit_slope([r["particles"] for r in rows],
+                                                                    [r["step_s"] for r in rows])
+    n_gas = sizes[-1]
+    result["workloads"]["gas_sphere"] = [measure(lambda: granular_pack(n_gas, "sphere", gas=True, gravity=False),
+                                                 dev, target_s=target, settle=20, require_pairs=False)]
+    save(partial=False)
     with open(os.path.join(out, f"suite_{tag}.md"), "w") as f:
         f.write(markdown(result))
     _plot(result, os.path.join(out, f"suite_{tag}_scaling.png"))
@@ -216,7 +227,10 @@ def markdown(result: dict) -> str:
     lines += ["| feature set | ms/step | vs all on |", "|---|---|---|"]
     base = result["features"]["all on"]["step_s"]
     for label, r in result["features"].items():
-        lines.append(f"| {label} | {1e3 * r['step_s']:.3f} | {r['step_s'] / base:.2f} |")
+        if "error" in r:
+            lines.append(f"| {label} | failed: {r['error'][:120]} | – |")
+        else:
+            lines.append(f"| {label} | {1e3 * r['step_s']:.3f} | {r['step_s'] / base:.2f} |")
     return "\n".join(lines) + "\n"
 
 

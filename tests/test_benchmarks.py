@@ -24,7 +24,8 @@ def test_quick_suite_writes_well_formed_results(tmp_path):
             assert r["first_steps_s"] > 0 and r["build_s"] > 0
         if name != "gas_sphere":
             assert all(r["pairs"] > 0 for r in rows), "a pack must produce candidate pairs"
-    assert set(result["features"]) == {"all on", "no friction", "no damping", "no gravity", "no walls"}
+    assert set(result["features"]) == {"all on", "no friction", "no damping", "no gravity", "no walls", "deterministic"}
+    assert "error" not in result["features"]["deterministic"] and result["partial"] is False
     assert all(v is not None for v in result["scaling_slopes"].values())
     md = (tmp_path / "suite_cpu_quick.md").read_text()
     assert "| pack_sphere |" in md and "feature set" in md

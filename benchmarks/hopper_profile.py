@@ -1,0 +1,64 @@
+"""Where a hopper step's time goes: the full-size scene, settled, then timed three ways.
+
+    python -m benchmarks.hopper_profile [--device cuda] [--sample spheres|ellipsoids] [--settle 4000]
+
+1. graph replays with no host work between them (the step alone);
+2. the same steps through ``Simulator.step`` (health checks every ``check_interval`` steps);
+3. eager launches synchronised one by one, summed per stage (``benchmarks.suite.profile_stages``).
+Printed as JSON (with the device name and Warp version) and written with ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import warp as wp
+
+from sdfdem.devices import quiet_warp, resolve_device
+from sdfdem.scene import option_defaults, platform_info, write_json
+from sdfdem.scenes import get_scene
+
+from .suite import profile_stages
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--device", default=None)
+    p.add_argument("--sample", default="spheres")
+    p.add_argument("--settle", type=int, default=4000, help="steps before timing (the doors stay shut)")
+    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--out", default=None)
+    args = p.parse_args(argv)
+    quiet_warp()
+    dev = resolve_device(args.device)
+    scene = get_scene("hopper")
+    sim = scene.build(option_defaults(scene, sample=args.sample), dev)
+    sim.step(args.settle)
+    wp.synchronize_device(dev)
+    result = {"device_name": dev.name, "platform": platform_info(dev), "warp": wp.config.version,
+              "sample": args.sample, "particles": sim.model.particle_count, "nodes_per_particle": sim.model.max_nodes,
+              "pairs": sim.pair_count(), "contacts": sim.contact_count(), "kernels": sim.kernels_per_step,
+              "command": "python -m benchmarks.hopper_profile " + " ".join(sys.argv[1:] if argv is None else argv)}
+    if sim._graph is not None:
+        t0 = time.perf_counter()
+        for _ in range(args.steps):
+            wp.capture_launch(sim._graph)
+        wp.synchronize_device(dev)
+        result["graph_only_step_s"] = (time.perf_counter() - t0) / args.steps
+    t0 = time.perf_counter()
+    sim.step(args.steps)
+    wp.synchronize_device(dev)
+    result["simulator_step_s"] = (time.perf_counter() - t0) / args.steps
+    result["stage_s"] = profile_stages(sim, 50)
+    result["stage_sum_s"] = sum(result["stage_s"].values())
+    print(json.dumps(result, indent=1))
+    if args.out:
+        write_json(args.out, result)
+    return result
+
+
+if __name__ == "__main__":
+    main()
