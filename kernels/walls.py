@@ -73,13 +73,17 @@ def box_distance(p_rel: wp.vec3, rotation: wp.quat, half: wp.vec3) -> float:
 
 @functools.lru_cache(maxsize=None)
 def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxes: bool, average: bool,
-                             track_energy: bool, track_depth: bool, area: bool = False):
+                             track_energy: bool, track_depth: bool, area: bool = False, records_per_thread: int = 0):
     """Kernel over particles: contacts of the particle's nodes with every wall near it, each wall's
-    contact points averaged or summed (eq. 20) and added to the particle's force and torque."""
+    contact points averaged or summed (eq. 20) and added to the particle's force and torque.
+
+    ``records_per_thread``: Warp's deterministic-mode bound on atomic updates per thread (one per
+    wall touched, so the wall count); 0 outside deterministic mode."""
     contact_force = make_contact_force(damping, friction, area)
     contact_energy = make_contact_energy(area)
 
-    @wp.kernel(enable_backward=False, module="unique", module_options={"enable_backward": False})
+    @wp.kernel(enable_backward=False, module="unique",
+               module_options={"enable_backward": False, "deterministic_max_records": int(records_per_thread)})
     def wall_contacts(
         # Model:
         shape_node_start: wp.array(dtype=int),

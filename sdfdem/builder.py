@@ -498,6 +498,7 @@ def _allocate_contacts(dev, model: Model, capacity: int) -> Contacts:
     return Contacts(
         pair_capacity=capacity,
         pair_count=wp.zeros(1, dtype=int, device=dev),
+        pair_most_per_particle=wp.zeros(1, dtype=int, device=dev),
         pairs=wp.zeros(capacity, dtype=wp.vec2i, device=dev),
         pair_force=wp.zeros(capacity, dtype=wp.vec3, device=dev),
         pair_torque_i=wp.zeros(capacity, dtype=wp.vec3, device=dev),

@@ -140,6 +140,8 @@ class Contacts:
     """Most candidate pairs one step may hold; raise ``pair_capacity`` at build on overflow."""
     pair_count: wp.array
     """Candidate pairs found this step (may exceed the capacity: overflow), int32, shape (1,)."""
+    pair_most_per_particle: wp.array
+    """Most pairs one particle appended this step (deterministic mode's per-thread bound), int32, shape (1,)."""
     pairs: wp.array
     """Particle ids (i, j), i < j, of each candidate pair, vec2i, shape (pair_capacity,)."""
     pair_force: wp.array

@@ -53,6 +53,9 @@ def set_deterministic(enabled: bool) -> None:
 
     for module in (broad_phase, health, sdf):
         wp.set_module_options({"deterministic": mode}, module=module.__name__)
+    # one thread per particle appends up to this many pairs (the simulator checks the bound)
+    wp.set_module_options({"deterministic_max_records": broad_phase.DETERMINISTIC_PAIRS_PER_THREAD if enabled else 0},
+                          module=broad_phase.__name__)
     for factory in (integrate.make_integrate_kernels, narrow_phase.make_narrow_phase_kernel,
                     pair_reduce.make_pair_reduce_kernel, walls.make_wall_contact_kernel):
         factory.cache_clear()

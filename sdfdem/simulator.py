@@ -23,7 +23,7 @@ import warnings
 
 from .errors import CapacityError, SimulationError
 from .features import ContactModel, ContactReduction, NormalForce
-from .kernels.broad_phase import find_pairs_kernel
+from .kernels.broad_phase import DETERMINISTIC_PAIRS_PER_THREAD, find_pairs_kernel
 from .kernels.health import HEALTH_INTS, fastest_kernel, health_kernel
 from .kernels.integrate import make_integrate_kernels
 from .kernels.narrow_phase import make_narrow_phase_kernel
@@ -65,9 +65,14 @@ class Simulator:
         self.use_graph = True if use_graph is None else bool(use_graph)
         f = model.features
         self._integrate_begin, self._integrate_end = make_integrate_kernels(f.gravity, f.rotation)
+        # Warp's deterministic atomics (CUDA) bound the atomic updates per thread: one work item per
+        # thread then, a whole body's nodes per item (set by sdfdem.runner.set_deterministic)
+        self.deterministic = self.device.is_cuda and hasattr(wp, "DeterministicMode") and (
+            wp.config.deterministic != wp.DeterministicMode.NOT_GUARANTEED)
         # nodes per narrow-phase work item: all of a body's nodes on the CPU (one thread runs
         # everything there), a few on CUDA so that one pair spreads over many threads
-        self._nodes_per_item = model.max_nodes if self.device.is_cpu else min(model.max_nodes, NODES_PER_ITEM_CUDA)
+        self._nodes_per_item = model.max_nodes if self.device.is_cpu or self.deterministic else min(
+            model.max_nodes, NODES_PER_ITEM_CUDA)
         self._chunks = -(-model.max_nodes // self._nodes_per_item)
         area = f.contact_model is ContactModel.AREA
         self._narrow = make_narrow_phase_kernel(
@@ -78,7 +83,8 @@ class Simulator:
         self._reduce = make_pair_reduce_kernel(average, f.rotation, f.track_energy)
         if f.walls:
             self._wall_contacts = make_wall_contact_kernel(
-                f.damping, f.friction, f.rotation, model.has_boxes, average, f.track_energy, f.track_max_depth, area
+                f.damping, f.friction, f.rotation, model.has_boxes, average, f.track_energy, f.track_max_depth, area,
+                model.wall_count if self.deterministic else 0,
             )
         self._grid_cell = 2.0 * model.max_radius
         dim = _grid_dim(model.particle_count)
@@ -87,6 +93,10 @@ class Simulator:
         # threads that stride over the (pair, direction, node) work items: one on the CPU (kernels
         # run serially there), enough to fill the GPU on CUDA
         self._threads = 1 if self.device.is_cpu else int(self.device.sm_count) * 2048
+        self._narrow_threads = self._reduce_threads = self._threads
+        if self.deterministic:  # every thread at most one item
+            self._narrow_threads = contacts.pair_capacity * 2 * self._chunks
+            self._reduce_threads = contacts.pair_capacity
         self._graph = None
         self._launched = None
         self._kernels_per_step = []
@@ -102,6 +112,7 @@ class Simulator:
         m, s, c, f = self.model, self.state, self.contacts, self.model.features
         dev = self.device
         c.pair_count.zero_()
+        c.pair_most_per_particle.zero_()
         if f.track_energy:
             c.elastic_energy.zero_()
         self._grid.build(s.position, self._grid_cell)
@@ -111,24 +122,24 @@ class Simulator:
             find_pairs_kernel,
             dim=m.particle_count,
             inputs=[self._grid.id, m.particle_radius, wp.float64(self._grid_cell), c.pair_capacity, s.position],
-            outputs=[c.pair_count, c.pairs, c.pair_force, c.pair_torque_i, c.pair_torque_j, c.pair_contacts,
+            outputs=[c.pair_count, c.pair_most_per_particle, c.pairs, c.pair_force, c.pair_torque_i, c.pair_torque_j, c.pair_contacts,
                      c.pair_energy],
         )
         self._launch(
             self._narrow,
-            dim=self._threads,
+            dim=self._narrow_threads,
             inputs=[m.sdf_values, m.shape_sdf_offset, m.shape_sdf_dims, m.shape_sdf_origin, m.shape_sdf_dx,
                     m.shape_node_start, m.shape_node_count, m.node_position, m.node_area, m.particle_shape,
                     m.particle_material, m.particle_radius, m.particle_mass, len(m.materials), m.material_pair_e_star,
                     m.material_pair_damping, m.material_pair_friction, m.friction_speed, self._chunks,
-                    c.pair_capacity, self._threads, s.position, s.orientation, s.velocity, s.angular_velocity,
+                    c.pair_capacity, self._narrow_threads, s.position, s.orientation, s.velocity, s.angular_velocity,
                     c.pair_count, c.pairs],
             outputs=[c.pair_force, c.pair_torque_i, c.pair_torque_j, c.pair_contacts, c.pair_energy, c.max_depth],
         )
         self._launch(
             self._reduce,
-            dim=self._threads,
-            inputs=[c.pair_capacity, self._threads, c.pair_count, c.pairs, c.pair_force, c.pair_torque_i,
+            dim=self._reduce_threads,
+            inputs=[c.pair_capacity, self._reduce_threads, c.pair_count, c.pairs, c.pair_force, c.pair_torque_i,
                     c.pair_torque_j, c.pair_contacts, c.pair_energy],
             outputs=[s.force, s.torque, c.elastic_energy],
         )
@@ -289,6 +300,16 @@ class Simulator:
                 f"pass through a wall or another body; use dt <= "
                 f"{TUNNELLING_FRACTION * self.contact_band / h['max_speed']:.3g} s", TunnellingWarning, stacklevel=3)
         found = int(self.contacts.pair_count.numpy()[0])
+        if self.deterministic:
+            most = int(self.contacts.pair_most_per_particle.numpy()[0])
+            if most > DETERMINISTIC_PAIRS_PER_THREAD:
+                self.state.copy_from(self._checkpoint)
+                self.step_count = self._checkpoint_step
+                raise CapacityError(
+                    f"deterministic mode: a particle had {most} candidate pairs in {where}, more than the "
+                    f"{DETERMINISTIC_PAIRS_PER_THREAD} Warp's deterministic atomics record per thread; raise "
+                    "sdfdem.kernels.broad_phase.DETERMINISTIC_PAIRS_PER_THREAD before building, or run without "
+                    f"deterministic mode (state rolled back to step {self.step_count})")
         if found > self.contacts.pair_capacity:
             self.state.copy_from(self._checkpoint)
             bad_step = self.step_count
