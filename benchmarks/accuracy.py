@@ -19,9 +19,13 @@ Sweeps: surface nodes (icosphere levels 2-6: 162 to 40962 nodes) for each contac
 paper's per-node Hertz averaged, the same summed, and the area-weighted pressure model); the SDF
 spacing (cells across the sphere) and the time step for the area model. Each setting's cost is the
 wall time of a step with sampling off, and the memory of its SDF grid. The recommended settings are
-the cheapest whose contact-time and force errors are both within 5 % (and 1 %). Only the dense
-grid sampler with software trilinear interpolation exists; ``wp.Volume`` and texture samplers are
-not implemented, so they are not in the sweep.
+the cheapest whose contact-time and force errors are both within 5 % (and 1 %).
+
+Samplers (``--samplers``, own result file): the dense array, ``wp.Volume`` and the 3D texture
+read the same grid. Each is compared with the dense sampler at points in a shell around the
+sphere's surface (value error in SDF cells, gradient direction and length), timed on a million
+samples, and run on the pair impact with the area model (force and contact-time errors, ms/step).
+On the CPU Warp filters textures in software, so only CUDA shows the texture unit's error.
 """
 
 from __future__ import annotations
@@ -45,8 +49,8 @@ MODELS = {"node-average (paper)": {"reduction": "average", "contact_model": "nod
           "area": {"reduction": "sum", "contact_model": "area"}}
 
 
-def case(device, problem, model, level, cells=64, dt=2e-5, seeds=4):
-    runs = [one_case(device, problem, model, level, cells, dt, seed) for seed in range(seeds)]
+def case(device, problem, model, level, cells=64, dt=2e-5, seeds=4, sampler="dense"):
+    runs = [one_case(device, problem, model, level, cells, dt, seed, sampler) for seed in range(seeds)]
     out = dict(runs[0])
     for key in ("force_error", "time_error", "overlap_error", "restitution_error"):
         out[key] = max(r[key] for r in runs)
@@ -56,10 +60,10 @@ def case(device, problem, model, level, cells=64, dt=2e-5, seeds=4):
     return out
 
 
-def one_case(device, problem, model, level, cells, dt, seed):
+def one_case(device, problem, model, level, cells, dt, seed, sampler="dense"):
     scene = get_scene("collision")
     opts = dict(shape="sphere", against=problem, orientation="random", seed=seed, subdivisions=level,
-                cells_across=cells, dt=dt, sample_every=1, **MODELS[model])
+                cells_across=cells, dt=dt, sample_every=1, sampler=sampler, **MODELS[model])
     m = run_scene(scene, option_defaults(scene, **opts), device=device, progress=False)
     # the cost of a step in contact, without the scene's sampling: step to the middle of the contact
     sim = scene.build(option_defaults(scene, **opts), resolve_device(device))
@@ -77,7 +81,84 @@ def one_case(device, problem, model, level, cells, dt, seed):
             "time_error": abs(m["contact_time_over_hertz"] - 1.0),
             "overlap_error": abs(m["max_depth"] / m["hertz"]["max_overlap"] - 1.0),
             "restitution_error": abs(m["restitution"] - 1.0), "force_ratio": m["max_force_over_hertz"],
-            "time_ratio": m["contact_time_over_hertz"], "step_s": step_s, "sdf_bytes": shape.sdf().nbytes}
+            "time_ratio": m["contact_time_over_hertz"], "step_s": step_s, "sdf_bytes": shape.sdf().nbytes,
+            "sampler": sampler}
+
+
+SAMPLERS = ("dense", "volume", "texture")
+
+
+def sampler_grid_error(device, sampler, cells=64, points=1_000_000) -> dict:
+    """One sampler against the dense one on the sphere's grid, in a shell around the surface."""
+    from sdfdem import Shape
+    from sdfdem.sdf_samplers import sample_grid
+
+    shape = Shape.icosphere(0.0364, subdivisions=4, cells_across=cells)
+    grid = shape.sdf(device)
+    rng = np.random.default_rng(0)
+    d = rng.normal(size=(points, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    radius = shape.bounding_radius + shape.dx * rng.uniform(-3.0, 1.0, size=(points, 1))
+    pts = d * radius
+    ref_in, ref_val, ref_grad = sample_grid(grid.values, grid.origin, shape.dx, pts, "dense", device)
+    sample_grid(grid.values, grid.origin, shape.dx, pts[:1000], sampler, device)  # compile outside the timing
+    wp.synchronize_device(device)
+    t0 = time.perf_counter()
+    inside, val, grad = sample_grid(grid.values, grid.origin, shape.dx, pts, sampler, device)
+    wall = time.perf_counter() - t0  # upload, one launch, download: an upper bound on the sampling cost
+    ok = (inside == 1) & (ref_in == 1)
+    cos = np.sum(grad[ok] * ref_grad[ok], 1) / (np.linalg.norm(grad[ok], axis=1) * np.linalg.norm(ref_grad[ok], axis=1))
+    return {"sampler": sampler, "cells_across": cells, "points": points, "dx": shape.dx,
+            "value_error_max_cells": float(np.max(np.abs(val[ok] - ref_val[ok])) / shape.dx),
+            "value_error_rms_cells": float(np.sqrt(np.mean((val[ok] - ref_val[ok]) ** 2)) / shape.dx),
+            "gradient_angle_max_deg": float(np.degrees(np.arccos(np.clip(cos.min(), -1.0, 1.0)))),
+            "gradient_length_error_max": float(np.max(np.abs(np.linalg.norm(grad[ok], axis=1)
+                                                             - np.linalg.norm(ref_grad[ok], axis=1)))),
+            "round_trip_s": wall}
+
+
+def samplers_main(dev, args) -> dict:
+    grid_rows = [sampler_grid_error(dev, s) for s in SAMPLERS]
+    for r in grid_rows:
+        print(f"{r['sampler']}: value err max {r['value_error_max_cells']:.2e} cells, gradient "
+              f"{r['gradient_angle_max_deg']:.3f} deg", flush=True)
+    levels = [3] if args.quick else [4, 5]
+    impact_rows = [case(dev, "pair", "area", level, seeds=args.seeds, sampler=s) for level in levels for s in SAMPLERS]
+    result = {"device_name": dev.name, "platform": platform_info(dev), "warp": wp.config.version, "quick": args.quick,
+              "grid": grid_rows, "impact": impact_rows,
+              "command": "python -m benchmarks.accuracy " + " ".join(sys.argv[1:] if argv_of(args) is None else
+                                                                      argv_of(args))}
+    os.makedirs(args.out, exist_ok=True)
+    tag = ("cpu" if dev.is_cpu else "cuda") + ("_quick" if args.quick else "")
+    write_json(os.path.join(args.out, f"accuracy_samplers_{tag}.json"), result)
+    text = samplers_markdown(result)
+    with open(os.path.join(args.out, f"accuracy_samplers_{tag}.md"), "w") as f:
+        f.write(text)
+    print(text)
+    return result
+
+
+def argv_of(args):
+    return getattr(args, "argv", None)
+
+
+def samplers_markdown(result) -> str:
+    lines = [f"## SDF samplers, {result['device_name']} ({result['platform']['cpu']}), Warp {result['warp']}", "",
+             "Against the dense sampler at 1e6 points within 3 cells inside / 1 cell outside the sphere's surface "
+             "(64 cells across):", "",
+             "| sampler | value err max [cells] | value err rms [cells] | gradient angle max [deg] | "
+             "|grad| err max | 1e6 samples, round trip [s] |", "|---|---|---|---|---|---|"]
+    for r in result["grid"]:
+        lines.append(f"| {r['sampler']} | {r['value_error_max_cells']:.2e} | {r['value_error_rms_cells']:.2e} | "
+                     f"{r['gradient_angle_max_deg']:.3f} | {r['gradient_length_error_max']:.2e} | "
+                     f"{r['round_trip_s']:.3f} |")
+    lines += ["", "Pair impact, area model (worst over the orientations):", "",
+              "| sampler | nodes | F_max / Hertz | t_c / Hertz | worst F err | worst t_c err | ms/step |",
+              "|---|---|---|---|---|---|---|"]
+    for r in result["impact"]:
+        lines.append(f"| {r['sampler']} | {r['nodes']} | {r['force_ratio']:.4f} | {r['time_ratio']:.4f} | "
+                     f"{r['force_error']:.4f} | {r['time_error']:.4f} | {r['step_s'] * 1e3:.3f} |")
+    return "\n".join(lines) + "\n"
 
 
 def ellipsoid_rest(device, level, model) -> dict:
@@ -144,12 +225,16 @@ def main(argv=None):
     p.add_argument("--out", default="benchmarks/results/accuracy")
     p.add_argument("--seeds", type=int, default=4, help="random orientations per setting")
     p.add_argument("--static", action="store_true", help="only the static ellipsoid problems (own result file)")
+    p.add_argument("--samplers", action="store_true", help="only the SDF sampler comparison (own result file)")
     args = p.parse_args(argv)
+    args.argv = argv
     quiet_warp()
     dev = resolve_device(args.device)
     levels = [2, 3, 4] if args.quick else [2, 3, 4, 5, 6]
     if args.static:
         return static_main(dev, levels, args)
+    if args.samplers:
+        return samplers_main(dev, args)
     rows = []
     for problem in ("pair", "plane"):
         for model in MODELS:

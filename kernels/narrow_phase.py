@@ -18,7 +18,7 @@ import functools
 import warp as wp
 
 from .contact_model import make_contact_energy, make_contact_force
-from .sdf import sdf_sample
+from .sdf import SdfSample, sdf_sample, sdf_sample_texture, sdf_sample_volume
 
 wp.set_module_options({"enable_backward": False})
 
@@ -26,7 +26,7 @@ wp.set_module_options({"enable_backward": False})
 @functools.lru_cache(maxsize=None)
 def make_narrow_phase_kernel(
     damping: bool, friction: bool, rotation: bool, potential_normal: bool, track_energy: bool, track_depth: bool,
-    nodes_per_item: int, area: bool = False,
+    nodes_per_item: int, area: bool = False, sampler: str = "dense",
 ):
     """Narrow-phase kernel compiled for exactly the features a scene uses.
 
@@ -39,6 +39,8 @@ def make_narrow_phase_kernel(
     makes the elastic force the exact gradient of the energy (8/15) E* sqrt(R*) d^(5/2) of the
     sampled field (energy-conserving contact); without it the force is the paper's k_n d along the
     unit normal, which is not a gradient where |grad SDF| != 1 (near edges and vertices).
+
+    ``sampler`` picks how the SDF is read ("dense", "volume", "texture"; see ``SdfSampler``).
 
     With ``area`` each node presses with the Hertz-consistent pressure over half its area (the other
     half comes from the other direction of the two-way sampling); see ``ContactModel.AREA``.
@@ -55,6 +57,8 @@ def make_narrow_phase_kernel(
         shape_sdf_dims: wp.array(dtype=wp.vec3i),
         shape_sdf_origin: wp.array(dtype=wp.vec3),
         shape_sdf_dx: wp.array(dtype=float),
+        shape_sdf_volume: wp.array(dtype=wp.uint64),
+        shape_sdf_texture: wp.array(dtype=wp.Texture3D),
         shape_node_start: wp.array(dtype=int),
         shape_node_count: wp.array(dtype=int),
         node_position: wp.array(dtype=wp.vec3),
@@ -125,7 +129,14 @@ def make_narrow_phase_kernel(
                 rel = d_ab + wp.quat_rotate(q_b, node_position[nodes_b + node])
                 if wp.length_sq(rel) >= r_a * r_a:
                     continue  # outside A's bounding sphere: rejected before any sampling
-                s = sdf_sample(sdf_values, sdf_offset, sdf_dims, sdf_origin, sdf_dx, wp.quat_rotate_inv(q_a, rel))
+                p_a = wp.quat_rotate_inv(q_a, rel)
+                s = SdfSample()
+                if wp.static(sampler == "dense"):
+                    s = sdf_sample(sdf_values, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_a)
+                if wp.static(sampler == "volume"):
+                    s = sdf_sample_volume(shape_sdf_volume[shape_a], sdf_dims, sdf_origin, sdf_dx, p_a)
+                if wp.static(sampler == "texture"):
+                    s = sdf_sample_texture(shape_sdf_texture[shape_a], sdf_dims, sdf_origin, sdf_dx, p_a)
                 if s.inside_grid == 0 or s.value >= 0.0:
                     continue
                 grad_len = wp.length(s.gradient)

@@ -5,6 +5,8 @@ with dims (nx, ny, nz) is at flat index ``offset + ix + nx * (iy + ny * iz)`` an
 position ``origin + dx * (ix, iy, iz)``. Values are signed distances [m], negative inside.
 """
 
+import functools
+
 import warp as wp
 
 wp.set_module_options({"enable_backward": False})
@@ -141,6 +143,92 @@ def sdf_sample(
         / dx
     )
     return out
+
+
+@wp.func
+def _grid_coordinates_inside(dims: wp.vec3i, u: wp.vec3) -> int:
+    """1 when grid coordinate ``u`` has a full trilinear stencil (the dense sampler's rule)."""
+    if u[0] < 0.0 or u[1] < 0.0 or u[2] < 0.0:
+        return 0
+    if u[0] >= float(dims[0] - 1) or u[1] >= float(dims[1] - 1) or u[2] >= float(dims[2] - 1):
+        return 0
+    return 1
+
+
+@wp.func
+def sdf_sample_volume(volume: wp.uint64, dims: wp.vec3i, origin: wp.vec3, dx: float, p: wp.vec3) -> SdfSample:
+    """The same trilinear field read from a ``wp.Volume`` (NanoVDB, node values at integer index
+    coordinates): value and analytic gradient from ``volume_sample_grad_f``."""
+    out = SdfSample()
+    u = (p - origin) / dx
+    out.inside_grid = _grid_coordinates_inside(dims, u)
+    out.value = 0.0
+    out.gradient = wp.vec3(0.0)
+    if out.inside_grid == 1:
+        g = wp.vec3(0.0)
+        out.value = wp.volume_sample_grad_f(volume, u, wp.Volume.LINEAR, g)
+        out.gradient = g / dx
+    return out
+
+
+@wp.func
+def sdf_sample_texture(texture: wp.Texture3D, dims: wp.vec3i, origin: wp.vec3, dx: float, p: wp.vec3) -> SdfSample:
+    """The trilinear field read through a 3D texture (texel centres at index + 0.5): the value in one
+    filtered fetch, the gradient as central differences half a cell either side (six more fetches).
+    On CUDA the filtering weights have 8 fractional bits; see ``SdfSampler.TEXTURE``."""
+    out = SdfSample()
+    u = (p - origin) / dx
+    out.inside_grid = _grid_coordinates_inside(dims, u)
+    out.value = 0.0
+    out.gradient = wp.vec3(0.0)
+    if out.inside_grid == 1:
+        c = u + wp.vec3(0.5)
+        h = 0.5
+        out.value = wp.texture_sample(texture, c, dtype=float)
+        gx = wp.texture_sample(texture, c + wp.vec3(h, 0.0, 0.0), dtype=float) - wp.texture_sample(
+            texture, c - wp.vec3(h, 0.0, 0.0), dtype=float)
+        gy = wp.texture_sample(texture, c + wp.vec3(0.0, h, 0.0), dtype=float) - wp.texture_sample(
+            texture, c - wp.vec3(0.0, h, 0.0), dtype=float)
+        gz = wp.texture_sample(texture, c + wp.vec3(0.0, 0.0, h), dtype=float) - wp.texture_sample(
+            texture, c - wp.vec3(0.0, 0.0, h), dtype=float)
+        out.gradient = wp.vec3(gx, gy, gz) / (2.0 * h * dx)
+    return out
+
+
+@functools.lru_cache(maxsize=None)
+def make_sample_kernel(sampler: str):
+    """Kernel sampling one shape's SDF at many body-frame points with the given sampler
+    ("dense", "volume", "texture"): diagnostics, tests and the sampler-error benchmark."""
+
+    @wp.kernel(enable_backward=False, module="unique", module_options={"enable_backward": False})
+    def sample_sdf_with(
+        sdf_values: wp.array(dtype=float),
+        offset: int,
+        volumes: wp.array(dtype=wp.uint64),
+        textures: wp.array(dtype=wp.Texture3D),
+        shape: int,
+        dims: wp.vec3i,
+        origin: wp.vec3,
+        dx: float,
+        points_in: wp.array(dtype=wp.vec3),
+        inside_out: wp.array(dtype=int),
+        value_out: wp.array(dtype=float),
+        gradient_out: wp.array(dtype=wp.vec3),
+    ):
+        tid = wp.tid()
+        p = points_in[tid]
+        s = SdfSample()
+        if wp.static(sampler == "dense"):
+            s = sdf_sample(sdf_values, offset, dims, origin, dx, p)
+        if wp.static(sampler == "volume"):
+            s = sdf_sample_volume(volumes[shape], dims, origin, dx, p)
+        if wp.static(sampler == "texture"):
+            s = sdf_sample_texture(textures[shape], dims, origin, dx, p)
+        inside_out[tid] = s.inside_grid
+        value_out[tid] = s.value
+        gradient_out[tid] = s.gradient
+
+    return sample_sdf_with
 
 
 @wp.kernel

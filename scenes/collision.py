@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from sdfdem.features import ContactModel, ContactReduction, Features, NormalForce
+from sdfdem.features import ContactModel, ContactReduction, Features, NormalForce, SdfSampler
 from sdfdem.materials import Material, effective_modulus
 from sdfdem.scene import Scene
 from sdfdem.shapes import Shape
@@ -59,6 +59,8 @@ class CollisionScene(Scene):
         parser.add_argument("--seed", type=int, default=0, help="seed of --orientation random")
         parser.add_argument("--dt", type=float, default=2e-5, help="time step [s] (2e-5)")
         parser.add_argument("--cells-across", type=int, default=64, help="SDF cells across the shape (64)")
+        parser.add_argument("--sampler", choices=[r.value for r in SdfSampler], default="dense",
+                            help="how the SDF grid is read: dense array, wp.Volume, or 3D texture (see SdfSampler)")
         parser.add_argument("--reduction", choices=[r.value for r in ContactReduction], default="average",
                             help="combine a pair's contact points by averaging (paper eq. 20) or summing")
         parser.add_argument("--normal-force", choices=[r.value for r in NormalForce], default="potential",
@@ -98,7 +100,7 @@ class CollisionScene(Scene):
             b.add_particle(shape, material, position=(reach_right + 0.5 * options.gap, 0.0, 0.0),
                            orientation=q_right, velocity=(-v, 0.0, 0.0))
         features = Features(rotation=True, reduction=options.reduction, normal_force=options.normal_force,
-                            contact_model=options.contact_model, track_energy=True, track_max_depth=True)
+                            contact_model=options.contact_model, sampler=options.sampler, track_energy=True, track_max_depth=True)
         sim = b.build(device, dt=options.dt, features=features)
         self._radius = shape.bounding_radius
         self._hertz = hertz_prediction(shape.bounding_radius, float(sim.masses()[0]), material, options.speed,

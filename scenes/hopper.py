@@ -31,7 +31,7 @@ import numpy as np
 from sdfdem.analysis import hopper_piles, resting_mask, world_vertices
 from sdfdem.builder import SceneBuilder
 from sdfdem.errors import InputError
-from sdfdem.features import ContactReduction, Features
+from sdfdem.features import ContactReduction, Features, SdfSampler
 from sdfdem.materials import Material
 from sdfdem.scene import Scene
 from sdfdem.shapes import Shape
@@ -86,6 +86,8 @@ class HopperScene(Scene):
         parser.add_argument("--max-settle-time", type=float, default=3.0)
         parser.add_argument("--door-time", type=float, default=None, help="open the doors at this time instead [s]")
         parser.add_argument("--cells-across", type=int, default=48, help="SDF cells across a particle (48)")
+        parser.add_argument("--sampler", choices=[r.value for r in SdfSampler], default="dense",
+                            help="how the SDF grid is read: dense array, wp.Volume, or 3D texture (see SdfSampler)")
         parser.add_argument("--reduction", choices=[r.value for r in ContactReduction], default="average")
         parser.add_argument("--friction-speed", type=float, default=1e-3, help="v_eps of eq. 17 [m/s]")
         parser.add_argument("--sample-every", type=float, default=0.01, help="time series interval [s]")
@@ -128,7 +130,7 @@ class HopperScene(Scene):
         positions = _lattice(count, shape.bounding_radius, (L, W), H, rng)
         b.add_particles(shape, material, positions, orientations=random_quaternion(rng, count))
         sim = b.build(device, dt=options.dt, friction_speed=options.friction_speed,
-                      features=Features(reduction=options.reduction))
+                      features=Features(reduction=options.reduction, sampler=options.sampler))
 
         self._options = options
         self._geometry = {"box": [L, W, options.box_height], "plate_height": H, "plate_thickness": t,

@@ -13,7 +13,7 @@ if not _os.path.isdir(_os.path.join(_os.path.dirname(__file__), "kernels")) and 
 
 from .builder import SceneBuilder
 from .errors import CapacityError, DeviceError, InputError, MeshError, SdfdemError, SimulationError
-from .features import ContactModel, ContactReduction, Features, NormalForce
+from .features import ContactModel, ContactReduction, Features, NormalForce, SdfSampler
 from .materials import Material
 from .shapes import SdfGrid, Shape
 from .simulator import Simulator
@@ -32,6 +32,7 @@ __all__ = [
     "NormalForce",
     "SceneBuilder",
     "SdfGrid",
+    "SdfSampler",
     "SdfdemError",
     "Shape",
     "SimulationError",

@@ -13,6 +13,7 @@ from .errors import InputError
 from .features import ContactReduction, Features
 from .materials import Material, damping_ratio, effective_modulus
 from .model import Contacts, Model, State
+from .sdf_samplers import make_texture, make_volume
 from .shapes import Shape
 from .transforms import quat_to_matrix
 
@@ -375,7 +376,8 @@ class SceneBuilder:
         n = self.particle_count
         used_shapes = sorted(set(self._p_shape))
         sdf_parts, offsets, dims, origins, dxs, node_parts, node_start, node_count = [], [], [], [], [], [], [], []
-        area_parts = []
+        area_parts, volume_ids, textures, handles = [], [], [], []
+        sampler = feats.sampler.value
         offset = 0
         node_offset = 0
         for k, shape in enumerate(self.shapes):
@@ -386,6 +388,17 @@ class SceneBuilder:
             else:  # registered but unused: no grid is built or uploaded
                 grid, flat = None, np.zeros(0, dtype=np.float32)
             sdf_parts.append(flat)
+            if grid is not None and sampler == "volume":
+                vol = make_volume(grid.values, grid.origin, shape.dx, dev)
+                handles.append(vol)
+                volume_ids.append(vol.id)
+            else:
+                volume_ids.append(0)
+            if sampler == "texture":
+                values = grid.values if grid is not None else np.zeros((2, 2, 2), dtype=np.float32)
+                tex = make_texture(values, dev)
+                handles.append(tex)
+                textures.append(tex)
             offsets.append(offset)
             dims.append(grid.dims if grid else (0, 0, 0))
             origins.append(grid.origin if grid else np.zeros(3))
@@ -438,6 +451,10 @@ class SceneBuilder:
             shape_sdf_dims=arr(np.asarray(dims, dtype=np.int32), wp.vec3i),
             shape_sdf_origin=arr(np.asarray(origins, dtype=np.float32), wp.vec3),
             shape_sdf_dx=arr(np.asarray(dxs, dtype=np.float32), float),
+            shape_sdf_volume=arr(np.asarray(volume_ids, dtype=np.uint64), wp.uint64),
+            shape_sdf_texture=wp.array(textures, dtype=wp.Texture3D, device=dev) if textures else wp.empty(
+                0, dtype=wp.Texture3D, device=dev),
+            sdf_handles=handles,
             shape_node_start=arr(np.asarray(node_start, dtype=np.int32), int),
             shape_node_count=arr(np.asarray(node_count, dtype=np.int32), int),
             node_position=arr(np.concatenate(node_parts).astype(np.float32), wp.vec3),

@@ -42,6 +42,22 @@ class NormalForce(enum.Enum):
     slides over an edge or vertex of the other body, where the sampled |grad SDF| < 1."""
 
 
+class SdfSampler(enum.Enum):
+    """How the narrow phase reads a shape's SDF grid (all three interpolate the same node values)."""
+
+    DENSE = "dense"
+    """A flat float32 array and software trilinear interpolation with its analytic gradient
+    (eqs. 5-8; 8 loads per sample). The default."""
+    VOLUME = "volume"
+    """A dense-filled ``wp.Volume`` (NanoVDB) per shape, sampled with ``wp.volume_sample_grad_f``
+    (trilinear value and gradient in software)."""
+    TEXTURE = "texture"
+    """A ``wp.Texture3D`` per shape. On CUDA the texture unit interpolates in hardware, with weights
+    of 8 fractional bits (steps of 1/256 of a cell); the gradient is a central difference of such
+    samples half a cell either side (7 fetches). On the CPU Warp filters in software (exact
+    weights), so the CPU cannot show the hardware's error: the accuracy benchmark measures it."""
+
+
 @dataclass(frozen=True)
 class Features:
     """The features a simulation compiles in. A feature that is off costs nothing at run time.
@@ -60,6 +76,7 @@ class Features:
     reduction: ContactReduction = ContactReduction.AVERAGE
     normal_force: NormalForce = NormalForce.POTENTIAL
     contact_model: ContactModel = ContactModel.NODE_HERTZ
+    sampler: SdfSampler = SdfSampler.DENSE
     track_energy: bool = False
     """Accumulate the elastic (Hertz) energy of all contacts every step."""
     track_max_depth: bool = False
@@ -67,7 +84,7 @@ class Features:
 
     def __post_init__(self):
         for name, kind in (("reduction", ContactReduction), ("normal_force", NormalForce),
-                           ("contact_model", ContactModel)):
+                           ("contact_model", ContactModel), ("sampler", SdfSampler)):
             value = getattr(self, name)
             if not isinstance(value, kind):
                 try:
@@ -77,7 +94,7 @@ class Features:
                     raise InputError(f"{name} must be one of {allowed}, got {value!r}") from None
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("reduction", "normal_force", "contact_model"):
+            if f.name in ("reduction", "normal_force", "contact_model", "sampler"):
                 continue
             inferable = f.name in ("gravity", "damping", "friction", "walls")
             if not (isinstance(value, bool) or (inferable and value is None)):

@@ -47,6 +47,12 @@ class Model:
     """Body-frame position of grid node (0, 0, 0) [m], vec3, shape (S,)."""
     shape_sdf_dx: wp.array
     """Grid spacing [m], float32, shape (S,)."""
+    shape_sdf_volume: wp.array
+    """``wp.Volume`` id of each shape's grid (sampler "volume"; 0 otherwise), uint64, shape (S,)."""
+    shape_sdf_texture: wp.array
+    """``wp.Texture3D`` of each shape's grid (sampler "texture"; empty otherwise), shape (S,) or (0,)."""
+    sdf_handles: list
+    """The Volume / Texture3D objects behind those ids (kept alive with the model)."""
     shape_node_start: wp.array
     """Start of each shape's nodes in ``node_position``, int32, shape (S,)."""
     shape_node_count: wp.array

@@ -57,7 +57,7 @@ def set_deterministic(enabled: bool) -> None:
     wp.set_module_options({"deterministic_max_records": broad_phase.DETERMINISTIC_PAIRS_PER_THREAD if enabled else 0},
                           module=broad_phase.__name__)
     for factory in (integrate.make_integrate_kernels, narrow_phase.make_narrow_phase_kernel,
-                    pair_reduce.make_pair_reduce_kernel, walls.make_wall_contact_kernel):
+                    pair_reduce.make_pair_reduce_kernel, walls.make_wall_contact_kernel, sdf.make_sample_kernel):
         factory.cache_clear()
 
 
@@ -94,7 +94,9 @@ def run_scene(scene: Scene, options: argparse.Namespace | None, *, device=None, 
         deterministic = deterministic or bool(meta.get("deterministic", False))  # a resumed run keeps its mode
         if meta.get("scene") != scene.name:
             raise CheckpointError(f"checkpoint {resume!r} is of scene {meta.get('scene')!r}, not {scene.name!r}")
-        options = argparse.Namespace(**meta["options"])
+        from .scene import option_defaults
+
+        options = option_defaults(scene, **meta["options"])  # options added since the checkpoint: defaults
         steps, stop_early = int(meta["total_steps"]), bool(meta["stop_early"])
         if usd_path is None and meta.get("usd"):
             usd_path = meta["usd"]["path"]

@@ -77,7 +77,7 @@ class Simulator:
         area = f.contact_model is ContactModel.AREA
         self._narrow = make_narrow_phase_kernel(
             f.damping, f.friction, f.rotation, f.normal_force == NormalForce.POTENTIAL, f.track_energy,
-            f.track_max_depth, self._nodes_per_item, area
+            f.track_max_depth, self._nodes_per_item, area, f.sampler.value
         )
         average = f.reduction == ContactReduction.AVERAGE
         self._reduce = make_pair_reduce_kernel(average, f.rotation, f.track_energy)
@@ -129,7 +129,8 @@ class Simulator:
             self._narrow,
             dim=self._narrow_threads,
             inputs=[m.sdf_values, m.shape_sdf_offset, m.shape_sdf_dims, m.shape_sdf_origin, m.shape_sdf_dx,
-                    m.shape_node_start, m.shape_node_count, m.node_position, m.node_area, m.particle_shape,
+                    m.shape_sdf_volume, m.shape_sdf_texture, m.shape_node_start, m.shape_node_count, m.node_position,
+                    m.node_area, m.particle_shape,
                     m.particle_material, m.particle_radius, m.particle_mass, len(m.materials), m.material_pair_e_star,
                     m.material_pair_damping, m.material_pair_friction, m.friction_speed, self._chunks,
                     c.pair_capacity, self._narrow_threads, s.position, s.orientation, s.velocity, s.angular_velocity,

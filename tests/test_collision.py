@@ -54,3 +54,18 @@ def test_summed_potential_contact_conserves_energy_at_any_orientation(shape, dev
         m = run(device, shape=shape, orientation="random", seed=seed, reduction="sum")
         assert m["contact"]
         assert abs(m["kinetic_ratio"] - 1.0) < 1e-3, f"seed {seed}: {m['kinetic_ratio']}"
+
+
+@pytest.mark.parametrize("sampler", ["volume", "texture"])
+def test_collision_with_the_volume_or_texture_sampler_matches_the_dense_sampler(sampler, device):
+    """The tilted icosahedron pair (rotation, several contact points) with the SDF read through
+    wp.Volume or a 3D texture: the same trajectory as the dense sampler, to float32 rounding for the
+    volume and, on CUDA, to the texture unit's 8-bit filtering weights (a few per mille)."""
+    ref = run(device, shape="icosahedron", orientation="tilted")
+    got = run(device, shape="icosahedron", orientation="tilted", sampler=sampler)
+    tol = 5e-3 if (sampler == "texture" and device != "cpu") else 2e-4
+    assert got["steps"] == ref["steps"]
+    v_scale = np.linalg.norm(ref["velocities_before"][0])
+    assert np.allclose(got["velocities_after"], ref["velocities_after"], atol=tol * v_scale)
+    assert got["kinetic_ratio"] == pytest.approx(ref["kinetic_ratio"], abs=tol)
+    assert got["rotational_fraction_after"] == pytest.approx(ref["rotational_fraction_after"], abs=tol)

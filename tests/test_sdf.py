@@ -119,3 +119,36 @@ def test_trilinear_sampling_is_exact_for_a_trilinear_field(device):
     scale = np.max(np.abs(values))
     assert np.allclose(val, field(pts), atol=1e-5 * scale)
     assert np.allclose(grad, gradient(pts), atol=1e-4 * np.max(np.abs(gradient(pts))))
+
+
+@pytest.mark.parametrize("sampler", ["volume", "texture"])
+def test_volume_and_texture_samplers_read_the_same_trilinear_field(sampler, device):
+    """wp.Volume (software trilinear) agrees with the dense sampler to float32 rounding everywhere; the
+    texture agrees exactly in value on the CPU (software filtering) and to its 8-bit weights on CUDA,
+    and its gradient (a central difference over one cell) is exact where the field is linear."""
+    from sdfdem.sdf_samplers import sample_grid
+
+    rng = np.random.default_rng(3)
+    values = rng.normal(size=(7, 6, 5))
+    origin, dx = np.array([-0.1, 0.2, 0.05]), 0.01
+    hi = origin + dx * (np.array(values.shape) - 1)
+    pts = origin + (hi - origin) * rng.random((3000, 3)) * 0.999
+    inside, val, grad = sample_grid(values, origin, dx, pts, sampler, device)
+    ref_in, ref_val, ref_grad = sample_grid(values, origin, dx, pts, "dense", device)
+    assert np.array_equal(inside, ref_in) and np.all(inside == 1)
+    scale = np.max(np.abs(values))
+    hardware = sampler == "texture" and device != "cpu"
+    assert np.max(np.abs(val - ref_val)) < (2.0 / 256 if hardware else 2e-5) * scale
+    if sampler == "volume":
+        assert np.max(np.abs(grad - ref_grad)) < 2e-3 * np.max(np.abs(ref_grad))
+    # a linear field: the central difference is exact, so the texture's gradient is too (weights aside)
+    g = np.array([0.3, -1.2, 0.7])
+    nodes = origin + dx * np.stack(np.meshgrid(*[np.arange(n) for n in values.shape], indexing="ij"), -1)
+    lin = nodes @ g
+    lo_in = origin + dx * 0.5 + (hi - origin - dx) * rng.random((2000, 3))  # half a cell from the faces
+    _, v_lin, g_lin = sample_grid(lin, origin, dx, lo_in, sampler, device)
+    assert np.allclose(v_lin, lo_in @ g, atol=(2.0 / 256 if hardware else 1e-5) * np.abs(lin).max())
+    assert np.allclose(g_lin, g, atol=(0.05 if hardware else 1e-3) * np.abs(g).max())
+    # outside the grid: rejected as by the dense sampler
+    outside = np.array([origin - dx, hi + dx * 0.5])
+    assert np.all(sample_grid(values, origin, dx, outside, sampler, device)[0] == 0)
