@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -292,6 +293,11 @@ class SceneBuilder:
             raise InputError(f"pair_capacity must be a positive integer, got {pair_capacity!r}")
         if not isinstance(check_interval, (int, np.integer)) or check_interval < 1:
             raise InputError(f"check_interval must be a positive integer number of steps, got {check_interval!r}")
+        if feats.sampler.value == "texture" and dev.is_cuda:
+            warnings.warn("sampler='texture' on CUDA interpolates with the texture unit's 8-bit weights: SDF value "
+                          "error up to 0.008 of a cell, and 0.5 % / 1.2 % force / contact-time error on the Hertz pair "
+                          "impact at 10,242 nodes (H100, benchmarks/results/accuracy/accuracy_samplers_cuda.md); "
+                          "use sampler='dense' (the default) for errors below 1 %", UserWarning, stacklevel=2)
         model = self._build_model(dev, feats, float(friction_speed))
         report = None
         if time_step_check != "off":
