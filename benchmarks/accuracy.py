@@ -126,8 +126,7 @@ def samplers_main(dev, args) -> dict:
     impact_rows = [case(dev, "pair", "area", level, seeds=args.seeds, sampler=s) for level in levels for s in SAMPLERS]
     result = {"device_name": dev.name, "platform": platform_info(dev), "warp": wp.config.version, "quick": args.quick,
               "grid": grid_rows, "impact": impact_rows,
-              "command": "python -m benchmarks.accuracy " + " ".join(sys.argv[1:] if argv_of(args) is None else
-                                                                      argv_of(args))}
+              "command": _command(args.argv)}
     os.makedirs(args.out, exist_ok=True)
     tag = ("cpu" if dev.is_cpu else "cuda") + ("_quick" if args.quick else "")
     write_json(os.path.join(args.out, f"accuracy_samplers_{tag}.json"), result)
@@ -138,8 +137,8 @@ def samplers_main(dev, args) -> dict:
     return result
 
 
-def argv_of(args):
-    return getattr(args, "argv", None)
+def _command(argv) -> str:
+    return "python -m benchmarks.accuracy " + " ".join(sys.argv[1:] if argv is None else argv)
 
 
 def samplers_markdown(result) -> str:
@@ -255,7 +254,7 @@ def main(argv=None):
             best[f"{problem}_within_{tol:.0%}"] = min(ok, key=lambda r: r["step_s"]) if ok else None
     result = {"device_name": dev.name, "platform": platform_info(dev), "warp": wp.config.version, "quick": args.quick,
               "rows": rows, "recommended": best,
-              "command": "python -m benchmarks.accuracy " + " ".join(sys.argv[1:] if argv is None else argv)}
+              "command": _command(argv)}
     os.makedirs(args.out, exist_ok=True)
     tag = ("cpu" if dev.is_cpu else "cuda") + ("_quick" if args.quick else "")
     write_json(os.path.join(args.out, f"accuracy_{tag}.json"), result)
@@ -269,7 +268,7 @@ def main(argv=None):
 def static_main(dev, levels, args) -> dict:
     result = {"device_name": dev.name, "platform": platform_info(dev), "warp": wp.config.version,
               "static": static_rows(dev, [lv for lv in levels if lv < 6]),
-              "command": "python -m benchmarks.accuracy " + " ".join(sys.argv[1:])}
+              "command": _command(args.argv)}
     os.makedirs(args.out, exist_ok=True)
     tag = "cpu" if dev.is_cpu else "cuda"
     write_json(os.path.join(args.out, f"accuracy_static_{tag}.json"), result)

@@ -229,26 +229,3 @@ def make_sample_kernel(sampler: str):
         gradient_out[tid] = s.gradient
 
     return sample_sdf_with
-
-
-@wp.kernel
-def sample_sdf_kernel(
-    # Model:
-    sdf_values: wp.array(dtype=float),
-    offset: int,
-    dims: wp.vec3i,
-    origin: wp.vec3,
-    dx: float,
-    # Data in:
-    points_in: wp.array(dtype=wp.vec3),
-    # Out:
-    inside_out: wp.array(dtype=int),
-    value_out: wp.array(dtype=float),
-    gradient_out: wp.array(dtype=wp.vec3),
-):
-    """Sample one shape's SDF at many body-frame points (diagnostics and tests)."""
-    tid = wp.tid()
-    s = sdf_sample(sdf_values, offset, dims, origin, dx, points_in[tid])
-    inside_out[tid] = s.inside_grid
-    value_out[tid] = s.value
-    gradient_out[tid] = s.gradient

@@ -7,7 +7,6 @@ import warp as wp
 from reference import exact_sdf, trilinear
 
 from sdfdem import Shape
-from sdfdem.kernels.sdf import sample_sdf_kernel
 
 
 def l_prism(a=0.03, b=0.01, h=0.012):
@@ -68,15 +67,9 @@ def test_default_grid_on_a_sample_of_nodes(device):
 
 
 def _sample(values, origin, dx, points, device):
-    nx, ny, nz = values.shape
-    flat = wp.array(values.astype(np.float32).ravel(order="F"), dtype=float, device=device)
-    pts = wp.array(points.astype(np.float32), dtype=wp.vec3, device=device)
-    inside = wp.zeros(len(points), dtype=int, device=device)
-    val = wp.zeros(len(points), dtype=float, device=device)
-    grad = wp.zeros(len(points), dtype=wp.vec3, device=device)
-    wp.launch(sample_sdf_kernel, dim=len(points), inputs=[flat, 0, wp.vec3i(nx, ny, nz),
-              wp.vec3(*origin.astype(np.float32)), float(dx), pts], outputs=[inside, val, grad], device=device)
-    return inside.numpy(), val.numpy().astype(np.float64), grad.numpy().astype(np.float64)
+    from sdfdem.sdf_samplers import sample_grid
+
+    return sample_grid(values, origin, dx, points, "dense", device)
 
 
 def test_trilinear_sampling_matches_eqs_5_to_8(device):
