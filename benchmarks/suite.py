@@ -114,10 +114,10 @@ def profile_stages(sim, steps: int) -> dict:
     real_build = sim._grid.build
     dev = sim.device
 
-    def timed_launch(kernel, dim, inputs, outputs=()):
+    def timed_launch(kernel, dim, inputs, outputs=(), block_dim=0):
         wp.synchronize_device(dev)
         t = time.perf_counter()
-        real_launch(kernel, dim, inputs, outputs)
+        real_launch(kernel, dim, inputs, outputs, block_dim)
         wp.synchronize_device(dev)
         name = STAGES.get(kernel.key.split("__")[-1], kernel.key)
         totals[name] = totals.get(name, 0.0) + time.perf_counter() - t

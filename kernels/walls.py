@@ -8,12 +8,17 @@ Two kinds of wall, both rigid and immovable (R* = R_i and m* = m_i in the contac
   inside the box and, as normal, the outward normal of the nearest face (the direction of the
   SDF gradient), e.g. the hopper's plate and trap-doors.
 
-Contact point: ``node + (d/2) n`` (eq. 9 with an exact distance). One thread per particle visits
-the walls its bounding sphere reaches and all its nodes against each; the contact points of one
-(particle, wall) pair are averaged or summed like particle pairs (eq. 20) and added to the
-particle; the reaction on each wall is accumulated for reporting (e.g. the floor's normal force). Only the
-particles' nodes are tested: a box edge can press into a particle between its nodes by up to
-about the node spacing before a node meets the box.
+Contact point: ``node + (d/2) n`` (eq. 9 with an exact distance). One block of ``WALL_LANES``
+threads per particle (a tiled launch) visits the walls its bounding sphere reaches; the lanes share
+the particle's nodes and their sums are reduced across the block (``wp.tile_sum``, a fixed order, so
+runs repeat bit for bit). On the CPU a block is one thread, which runs the nodes in order. The
+contact points of one (particle, wall) pair are averaged or summed like particle pairs (eq. 20)
+and added to the particle; the reaction on each wall is accumulated for reporting (e.g. the floor's
+normal force). Only the particles' nodes are tested: a box edge can press into a particle between
+its nodes by up to about the node spacing before a node meets the box.
+
+Why a block per particle: a hopper has ~1600 particles of 162 nodes; one thread per particle left
+the GPU nearly empty and made the walls the slowest stage of its step (``benchmarks.hopper_profile``).
 """
 
 import functools
@@ -26,6 +31,9 @@ wp.set_module_options({"enable_backward": False})
 
 WALL_PLANE = wp.constant(0)
 WALL_BOX = wp.constant(1)
+
+WALL_LANES = 32
+"""Threads per particle in the wall kernel on CUDA (launch with ``wp.launch_tiled(..., block_dim=WALL_LANES)``)."""
 
 
 @wp.struct
@@ -74,11 +82,13 @@ def box_distance(p_rel: wp.vec3, rotation: wp.quat, half: wp.vec3) -> float:
 @functools.lru_cache(maxsize=None)
 def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxes: bool, average: bool,
                              track_energy: bool, track_depth: bool, area: bool = False, records_per_thread: int = 0):
-    """Kernel over particles: contacts of the particle's nodes with every wall near it, each wall's
-    contact points averaged or summed (eq. 20) and added to the particle's force and torque.
+    """Tiled kernel, one block per particle: contacts of the particle's nodes with every wall near
+    it, each wall's contact points averaged or summed (eq. 20) and added to the particle's force and
+    torque. Lane ``l`` of the block takes nodes ``l, l + block_dim, ...``; every branch that skips a
+    wall depends on the particle only, so all lanes reach the block reductions together.
 
     ``records_per_thread``: Warp's deterministic-mode bound on atomic updates per thread (one per
-    wall touched, so the wall count); 0 outside deterministic mode."""
+    wall touched, by lane 0, so the wall count); 0 outside deterministic mode."""
     contact_force = make_contact_force(damping, friction, area)
     contact_energy = make_contact_energy(area)
 
@@ -119,7 +129,8 @@ def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxe
         energy_out: wp.array(dtype=float),
         max_depth_out: wp.array(dtype=float),
     ):
-        i = wp.tid()
+        i, lane = wp.tid()
+        lanes = wp.block_dim()
         x = particle_position_in[i]
         r = particle_radius[i]
         shape = particle_shape[i]
@@ -153,7 +164,7 @@ def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxe
             e_sum = float(0.0)
             depth_max = float(0.0)
             count = int(0)
-            for k in range(nodes):
+            for k in range(lane, nodes, lanes):
                 node_arm = wp.quat_rotate(q, node_position[first + k])  # node - particle centre
                 depth = float(0.0)
                 n = wall_normal[w]
@@ -182,21 +193,32 @@ def make_wall_contact_kernel(damping: bool, friction: bool, rotation: bool, boxe
                 if wp.static(track_depth):
                     depth_max = wp.max(depth_max, depth)
                 count = count + 1
+            # block sums (every lane gets them); the branches above depend on the particle only
+            count = wp.tile_extract(wp.tile_sum(wp.tile(count)), 0)
             if count == 0:
                 continue
+            f_sum = wp.tile_extract(wp.tile_sum(wp.tile(f_sum, preserve_type=True)), 0)
+            if wp.static(rotation):
+                t_sum = wp.tile_extract(wp.tile_sum(wp.tile(t_sum, preserve_type=True)), 0)
+            if wp.static(track_energy):
+                e_sum = wp.tile_extract(wp.tile_sum(wp.tile(e_sum)), 0)
             if wp.static(track_depth):
-                wp.atomic_max(max_depth_out, 0, depth_max)
+                depth_max = wp.tile_extract(wp.tile_max(wp.tile(depth_max)), 0)
             scale = float(1.0)
             if wp.static(average):
                 scale = 1.0 / float(count)
             force_total = force_total + scale * f_sum
             torque_total = torque_total + scale * t_sum
-            wp.atomic_sub(wall_reaction_out, w, scale * f_sum)
-            if wp.static(track_energy):
-                wp.atomic_add(energy_out, 0, scale * e_sum)
-        # one thread per particle, launched after the pair reduction: a plain add is race-free
-        particle_force_out[i] = particle_force_out[i] + force_total
-        if wp.static(rotation):
-            particle_torque_out[i] = particle_torque_out[i] + torque_total
+            if lane == 0:
+                if wp.static(track_depth):
+                    wp.atomic_max(max_depth_out, 0, depth_max)
+                wp.atomic_sub(wall_reaction_out, w, scale * f_sum)
+                if wp.static(track_energy):
+                    wp.atomic_add(energy_out, 0, scale * e_sum)
+        # one block per particle, launched after the pair reduction: a plain add by one lane is race-free
+        if lane == 0:
+            particle_force_out[i] = particle_force_out[i] + force_total
+            if wp.static(rotation):
+                particle_torque_out[i] = particle_torque_out[i] + torque_total
 
     return wall_contacts

@@ -28,7 +28,7 @@ from .kernels.health import HEALTH_INTS, fastest_kernel, health_kernel
 from .kernels.integrate import make_integrate_kernels
 from .kernels.narrow_phase import make_narrow_phase_kernel
 from .kernels.pair_reduce import make_pair_reduce_kernel
-from .kernels.walls import make_wall_contact_kernel
+from .kernels.walls import WALL_LANES, make_wall_contact_kernel
 from .model import Contacts, Model, State
 from .stability import TUNNELLING_FRACTION, contact_band
 
@@ -156,6 +156,7 @@ class Simulator:
                         m.wall_half_extent, m.wall_material, m.wall_active, s.position, s.orientation, s.velocity,
                         s.angular_velocity],
                 outputs=[s.force, s.torque, c.wall_reaction, c.elastic_energy, c.max_depth],
+                block_dim=WALL_LANES,
             )
 
     def _launch_step(self) -> None:
@@ -175,10 +176,14 @@ class Simulator:
                     s.angular_momentum, s.angular_velocity, s.force, s.torque],
         )
 
-    def _launch(self, kernel, dim: int, inputs, outputs=()) -> None:
+    def _launch(self, kernel, dim: int, inputs, outputs=(), block_dim: int = 0) -> None:
+        """Launch on the simulator's device; ``block_dim`` > 0: a tiled launch of ``dim`` blocks."""
         if self._launched is not None:
             self._launched.append(kernel.key.split("__")[-1])
-        wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device)
+        if block_dim:
+            wp.launch_tiled(kernel, dim=[dim], inputs=inputs, outputs=outputs, device=self.device, block_dim=block_dim)
+        else:
+            wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device)
 
     @property
     def kernels_per_step(self) -> list[str]:
