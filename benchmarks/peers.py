@@ -122,6 +122,11 @@ def time_yade(n: int, dx: float, settle: int, steps: int) -> dict | None:
             return json.load(f)
 
 
+def _ratio_words(time_ratio: float) -> str:
+    """'2.8x slower' or '1.6x faster' from sdfdem's time over the peer's."""
+    return f"{time_ratio:.1f}x slower" if time_ratio >= 1.0 else f"{1.0 / time_ratio:.1f}x faster"
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--device", default="cpu")
@@ -143,7 +148,7 @@ def main(argv=None):
                "sdfdem_over_example_dem": ours["step_s"] / theirs["step_s"], "sdfdem_contacts": ours["contacts"]}
         result["example_dem"].append(row)
         print(f"spheres N={n}: sdfdem {ours['step_s'] * 1e3:.3f} ms/step, example_dem "
-              f"{theirs['step_s'] * 1e3:.3f} ms/step ({row['sdfdem_over_example_dem']:.1f}x slower)", flush=True)
+              f"{theirs['step_s'] * 1e3:.3f} ms/step (sdfdem " + _ratio_words(row['sdfdem_over_example_dem']) + ")", flush=True)
     if dev.is_cpu:
         dx = 2 * ELLIPSOID[0] / 48
         for n in ([64] if args.quick else [64, 512, 1000]):

@@ -66,8 +66,11 @@ def _commit() -> str | None:
 
 
 def measure(builder_fn, device, *, dt=5e-5, settle=400, min_steps=20, target_s=2.0, require_pairs=True,
-            profile_steps=5) -> dict:
-    """Time one workload: build, first step, steady state, per-stage profile, memory."""
+            profile_steps=5, max_steps=200000) -> dict:
+    """Time one workload: build, first step, steady state, per-stage profile, memory.
+
+    ``max_steps`` bounds the timed steps (a pack without walls falls freely and must stay inside the
+    health check's domain)."""
     dev = resolve_device(device)
     mem0 = _device_used_mib(dev)
     t0 = time.perf_counter()
@@ -89,7 +92,7 @@ def measure(builder_fn, device, *, dt=5e-5, settle=400, min_steps=20, target_s=2
     sim.step(min_steps)
     wp.synchronize_device(dev)
     probe = (time.perf_counter() - t0) / min_steps
-    steps = int(max(min_steps, min(200000, target_s / max(probe, 1e-7))))
+    steps = int(max(min_steps, min(max_steps, target_s / max(probe, 1e-7))))
     t0 = time.perf_counter()
     sim.step(steps)
     wp.synchronize_device(dev)
@@ -167,8 +170,10 @@ def run_device(device: str, quick: bool, out: str) -> dict:
     variants = {"all on": {}, "no friction": {"friction": False}, "no damping": {"damping": False},
                 "no gravity": {"gravity": False}, "no walls": {"walls": False}}
     for label, kw in variants.items():
+        # without walls the pack falls freely: 1000 timed steps (0.05 s, a 1.2 cm fall) keep it inside the
+        # health check's domain (the full run's 2 s of steps let it fall out and stopped the suite)
         r = measure(lambda: granular_pack(n_feat, "sphere", spacing=1.001, jitter=0.0, **kw), dev, target_s=target,
-                    settle=100, require_pairs=label != "no gravity")
+                    settle=100, require_pairs=label != "no gravity", max_steps=1000 if label == "no walls" else 200000)
         result["features"][label] = r
         save()
         print(f"{dev.name} features '{label}' N={n_feat}: {r['step_s'] * 1e3:.3f} ms/step", flush=True)
