@@ -19,7 +19,8 @@ Sweeps: surface nodes (icosphere levels 2-6: 162 to 40962 nodes) for each contac
 paper's per-node Hertz averaged, the same summed, and the area-weighted pressure model); the SDF
 spacing (cells across the sphere) and the time step for the area model. Each setting's cost is the
 wall time of a step with sampling off, and the memory of its SDF grid. The recommended settings are
-the cheapest whose contact-time and force errors are both within 5 % (and 1 %).
+the cheapest whose contact-time and force errors are both within 5 % (and 1 %), cost being wall
+time per simulated second (ms/step over dt: a smaller step costs more steps).
 
 Samplers (``--samplers``, own result file): the dense array, ``wp.Volume`` and the 3D texture
 read the same grid. Each is compared with the dense sampler at points in a shell around the
@@ -247,13 +248,8 @@ def main(argv=None):
         rows.append(case(dev, "pair", "area", fine, cells=cells, seeds=args.seeds))
     for dt in ([4e-5, 1e-5] if args.quick else [8e-5, 4e-5, 2e-5, 1e-5]):
         rows.append(case(dev, "pair", "area", fine, dt=dt, seeds=args.seeds))
-    best = {}
-    for tol in (0.05, 0.01):
-        for problem in ("pair", "plane"):
-            ok = [r for r in rows if r["problem"] == problem and r["force_error"] < tol and r["time_error"] < tol]
-            best[f"{problem}_within_{tol:.0%}"] = min(ok, key=lambda r: r["step_s"]) if ok else None
     result = {"device_name": dev.name, "platform": platform_info(dev), "warp": wp.config.version, "quick": args.quick,
-              "rows": rows, "recommended": best,
+              "rows": rows, "recommended": recommend(rows),
               "command": _command(argv)}
     os.makedirs(args.out, exist_ok=True)
     tag = ("cpu" if dev.is_cpu else "cuda") + ("_quick" if args.quick else "")
@@ -291,6 +287,17 @@ def static_markdown(result) -> str:
     return "\n".join(lines) + "\n"
 
 
+def recommend(rows) -> dict:
+    """The cheapest row (wall time per simulated second, ``step_s / dt``) of each problem whose
+    contact-time and force errors are both within 5 % and 1 %; None where no row is."""
+    best = {}
+    for tol in (0.05, 0.01):
+        for problem in ("pair", "plane"):
+            ok = [r for r in rows if r["problem"] == problem and r["force_error"] < tol and r["time_error"] < tol]
+            best[f"{problem}_within_{tol:.0%}"] = min(ok, key=lambda r: r["step_s"] / r["dt"]) if ok else None
+    return best
+
+
 def markdown(result) -> str:
     lines = [f"## Accuracy against cost, {result['device_name']} ({result['platform']['cpu']}), Warp {result['warp']}",
              "", "Ratios are means over the orientations, errors the worst of them.", "",
@@ -301,11 +308,13 @@ def markdown(result) -> str:
                      f"{r['force_ratio']:.4f} | {r['time_ratio']:.4f} | {r['force_error']:.4f} | "
                      f"{r['time_error']:.4f} | {r['overlap_error']:.4f} | {r['step_s'] * 1e3:.3f} | "
                      f"{r['sdf_bytes'] / 2**20:.2f} |")
-    lines += ["", "Cheapest settings within a tolerance on both contact time and maximum force:", ""]
+    lines += ["", "Cheapest settings (wall time per simulated second) within a tolerance on both contact time and "
+                  "maximum force:", ""]
     for key, r in result["recommended"].items():
         lines.append(f"- {key}: " + ("none in the sweep" if r is None else
                                       f"{r['model']}, {r['nodes']} nodes, {r['cells_across']} cells, dt {r['dt']:.0e} s "
-                                      f"({r['step_s'] * 1e3:.3f} ms/step; force {r['force_ratio']:.4f}, "
+                                      f"({r['step_s'] * 1e3:.3f} ms/step, {r['step_s'] / r['dt']:.1f} s per simulated "
+                                      f"s; force {r['force_ratio']:.4f}, "
                                       f"time {r['time_ratio']:.4f})"))
     return "\n".join(lines) + "\n"
 

@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from sdfdem.analysis import hopper_piles, resting_mask, world_vertices
+from sdfdem.analysis import FIT_BAND, MIN_FIT_SPAN, hopper_piles, resting_mask, world_vertices
 from sdfdem.builder import SceneBuilder
 from sdfdem.errors import InputError
 from sdfdem.features import ContactReduction, Features, SdfSampler
@@ -187,16 +187,9 @@ class HopperScene(Scene):
         o, g = self._options, self._geometry
         self._take_snapshot(sim, "end")
         x, q = sim.positions(), sim.orientations()
-        shape_ids = sim.model.particle_shape.numpy()
-        radius = self._shape.bounding_radius
-        piled = resting_mask(x, radius, [0.0, o.plate_height])
-        on_plate = piled & (x[:, 2] > o.plate_height)
-        on_floor = piled & (x[:, 2] < o.plate_height - o.plate_thickness)
-        verts = [self._shape.vertices]
-        piles = hopper_piles(world_vertices(x[on_plate], q[on_plate], verts, shape_ids[on_plate]),
-                             world_vertices(x[on_floor], q[on_floor], verts, shape_ids[on_floor]),
-                             plate_x=tuple(g["plate_x"]), plate_top=o.plate_height, box_x=(0.0, g["box"][0]),
-                             particle_size=2.0 * radius)
+        # the vertices as the arrays file stores them (float32), so that `sdfdem analyse` repeats this exactly
+        verts = self._shape.vertices.astype(np.float32).astype(np.float64)
+        piles = pile_metrics(x, q, verts, self._shape.bounding_radius, o.plate_height, o.plate_thickness, g)
         inside = bool(np.all((x[:, 0] > 0) & (x[:, 0] < g["box"][0]) & (x[:, 1] > 0) & (x[:, 1] < g["box"][1])
                              & (x[:, 2] > 0)))
         arrays = {"shape_vertices": self._shape.vertices.astype(np.float32),
@@ -212,22 +205,25 @@ class HopperScene(Scene):
                       "volume": self._shape.volume, "nodes": self._shape.node_count},
             "geometry": g,
             "door_open_time": self._door_time,
-            "retained": int(np.count_nonzero(x[:, 2] > o.plate_height)),
-            "in_flight_at_end": int(np.count_nonzero(~piled)),
             "all_inside_box": inside,
-            "upper_left_angle": piles["upper"]["left_angle"],
-            "upper_right_angle": piles["upper"]["right_angle"],
-            "upper_mean_angle": piles["upper_mean_angle"],
-            "lower_angles": {side: {"inner": p["inner_angle"], "outer": p["outer_angle"]}
-                             for side, p in piles["lower"].items()},
-            "lower_mean_angle": piles["lower_mean_angle"],
-            "mean_angle": piles["mean_angle"],
-            "piles": piles,
+            **piles,
             "paper": PAPER[o.sample],
             "series": self._series,
             "snapshot_labels": list(self._snapshots),
             "_arrays": arrays,
         }
+
+    def reanalyse(self, metrics):
+        arrays = metrics.get("_arrays") or {}
+        if "final_positions" not in arrays:
+            raise InputError("the run's arrays file (final_positions, final_orientations) is missing: "
+                             f"{metrics.get('arrays_file')!r} must lie beside its JSON")
+        o, g = metrics["options"], metrics["geometry"]
+        out = dict(metrics)
+        out.update(pile_metrics(arrays["final_positions"], arrays["final_orientations"],
+                                arrays["shape_vertices"].astype(np.float64), metrics["shape"]["bounding_radius"],
+                                o["plate_height"], o["plate_thickness"], g))
+        return out
 
     def state_dict(self):
         arrays = {}
@@ -250,6 +246,36 @@ class HopperScene(Scene):
         from sdfdem.plotting import plot_hopper
 
         plot_hopper(metrics, path)
+
+
+def pile_metrics(x: np.ndarray, q: np.ndarray, shape_vertices: np.ndarray, radius: float, plate_height: float,
+                 plate_thickness: float, geometry: dict) -> dict:
+    """The hopper's analysis of a final state (one shape): retained count, resting particles and
+    the repose angles of the stagnant pile and the floor piles (``sdfdem.analysis.hopper_piles``).
+
+    ``x``: centres [m], shape (n, 3); ``q``: orientations (x, y, z, w), shape (n, 4);
+    ``shape_vertices``: the particle's mesh vertices in its body frame [m], shape (v, 3)."""
+    piled = resting_mask(x, radius, [0.0, plate_height])
+    on_plate = piled & (x[:, 2] > plate_height)
+    on_floor = piled & (x[:, 2] < plate_height - plate_thickness)
+    ids = np.zeros(len(x), dtype=np.int64)
+    piles = hopper_piles(world_vertices(x[on_plate], q[on_plate], [shape_vertices], ids[on_plate]),
+                         world_vertices(x[on_floor], q[on_floor], [shape_vertices], ids[on_floor]),
+                         plate_x=tuple(geometry["plate_x"]), plate_top=plate_height, box_x=(0.0, geometry["box"][0]),
+                         particle_size=2.0 * radius)
+    return {
+        "retained": int(np.count_nonzero(x[:, 2] > plate_height)),
+        "in_flight_at_end": int(np.count_nonzero(~piled)),
+        "upper_left_angle": piles["upper"]["left_angle"],
+        "upper_right_angle": piles["upper"]["right_angle"],
+        "upper_mean_angle": piles["upper_mean_angle"],
+        "lower_angles": {side: {"inner": p["inner_angle"], "outer": p["outer_angle"]}
+                         for side, p in piles["lower"].items()},
+        "lower_mean_angle": piles["lower_mean_angle"],
+        "mean_angle": piles["mean_angle"],
+        "piles": piles,
+        "analysis": {"fit_band": list(FIT_BAND), "min_fit_span_sizes": MIN_FIT_SPAN},
+    }
 
 
 def _lattice(count: int, radius: float, box_xy: tuple[float, float], plate_height: float,

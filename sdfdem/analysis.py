@@ -7,7 +7,10 @@ contour of a pile is, in each x bin (1/8 of a particle), the highest projected v
 the contour between its lowest point and the crest, restricted to 10 %..90 % of its height and to
 more than one particle above its base (the crest is rounded and the lowest layer is flat); its
 points on the upper convex hull (the tops of the surface grains, not the gaps between them) are
-fitted by least squares, and the repose angle is the arctangent of the slope (see fit_flank).
+fitted by least squares, and the repose angle is the arctangent of the slope (see fit_flank). A
+flank whose fitted points span less than ``MIN_FIT_SPAN`` particle size has no angle (None): the
+points then lie on a single grain (a heap one or two layers high), and their slope is the
+curvature of that grain, not a repose angle.
 """
 
 from __future__ import annotations
@@ -18,6 +21,10 @@ from .transforms import quat_to_matrix
 
 #: Part of a flank's height used in the line fit (crest and toe excluded).
 FIT_BAND = (0.1, 0.9)
+
+#: Least horizontal span of a flank's fitted points, in particle sizes: a line through at least two
+#: grain tops (the points within 2 % of a size of the hull on one grain span well under one size).
+MIN_FIT_SPAN = 1.0
 
 
 def world_vertices(positions: np.ndarray, orientations: np.ndarray, shape_vertices: list[np.ndarray],
@@ -82,7 +89,7 @@ def fit_flank(x: np.ndarray, z: np.ndarray, base: float | None, top: float, size
         size: a particle's size [m].
 
     Returns a dict (angle [deg], slope, intercept, x range and number of points used) or None when
-    too few points qualify. Used points: heights within ``FIT_BAND`` of the flank's height (and more
+    too few points qualify or they span less than ``MIN_FIT_SPAN`` sizes. Used points: heights within ``FIT_BAND`` of the flank's height (and more
     than one size above a support surface), lying within 2 % of a size of the upper convex hull of those
     (the tops of the surface grains, not the gaps between them), and more than half a size inside
     the band's ends (where the band cuts through a grain rather than following its top).
@@ -105,7 +112,7 @@ def fit_flank(x: np.ndarray, z: np.ndarray, base: float | None, top: float, size
     near[use] = np.abs(np.interp(x[use], hx, hz) - z[use]) <= 0.02 * size
     inner = use & (x >= x[use].min() + 0.5 * size) & (x <= x[use].max() - 0.5 * size)
     fit = near & inner if np.count_nonzero(near & inner) >= 2 else near
-    if np.count_nonzero(fit) < 2:
+    if np.count_nonzero(fit) < 2 or np.ptp(x[fit]) < MIN_FIT_SPAN * size:
         return None
     slope, intercept = np.polyfit(x[fit], z[fit], 1)
     return {"angle": float(np.degrees(np.arctan(abs(slope)))), "slope": float(slope), "intercept": float(intercept),

@@ -60,6 +60,10 @@ def main(argv: list[str] | None = None) -> int:
     plot = sub.add_parser("plot", help="draw a scene's picture(s) from its JSON")
     plot.add_argument("json_path")
     plot.add_argument("png_path")
+    redo = sub.add_parser("analyse", help="redo a finished run's analysis from its JSON and arrays file "
+                                          "(after the analysis changed)")
+    redo.add_argument("json_path")
+    redo.add_argument("--out", default=None, help="write here instead of rewriting json_path")
     info = sub.add_parser("usd-info", help="print what a USD stage written by sdfdem holds")
     info.add_argument("usd_path")
     if argv[:1] == ["run"] and (len(argv) < 2 or argv[1].startswith("-")):
@@ -86,6 +90,21 @@ def main(argv: list[str] | None = None) -> int:
                 return 2
             get_scene(metrics["scene"]).plot(metrics, args.png_path)
             print(f"wrote {args.png_path}")
+            return 0
+        if args.command == "analyse":
+            from .scene import read_json, write_json
+
+            metrics = read_json(args.json_path)
+            if "scene" not in metrics:
+                print(f"sdfdem: error: {args.json_path!r} is not the JSON of a scene run (sdfdem run ... --json)",
+                      file=sys.stderr)
+                return 2
+            out = get_scene(metrics["scene"]).reanalyse(metrics)
+            from . import __version__
+
+            out["reanalysed_by"] = f"sdfdem {__version__}"
+            write_json(args.out or args.json_path, out)
+            print(f"wrote {args.out or args.json_path}")
             return 0
         scene = get_scene(args.scene)
         options = _run_parser(scene).parse_args(argv[2:])

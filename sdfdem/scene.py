@@ -53,6 +53,11 @@ class Scene:
         """The scene's own metrics at the end of the run (JSON-serialisable)."""
         return {}
 
+    def reanalyse(self, metrics: dict) -> dict:
+        """The scene's metrics recomputed by this version's analysis from a finished run's saved
+        arrays (``metrics`` as :func:`read_json` returns it); the rest of ``metrics`` is kept."""
+        raise InputError(f"scene {self.name!r} has no analysis to redo from saved arrays")
+
     def plot(self, metrics: dict, path: str) -> None:
         """Write the scene's PNG(s) from ``metrics`` to ``path``."""
 

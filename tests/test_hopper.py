@@ -58,11 +58,35 @@ def test_analysis_recovers_the_angle_of_a_synthetic_pile(angle):
     assert piles["mean_angle"] == pytest.approx(angle, abs=0.5)
 
 
-def test_reduced_hopper_on_the_cpu_holds_the_physics():
+def test_a_flank_on_a_single_grain_has_no_repose_angle():
+    """The full-size hopper runs left heaps one or two grains high whose 'flank' was the rounded
+    top of one grain (fits 1-6 mm wide for 7 mm grains, 'angles' up to 45 deg). A fit whose points
+    span less than a particle size has no angle; a line through several grain tops keeps its own."""
+    from sdfdem.analysis import MIN_FIT_SPAN, fit_flank
+
+    size, base = 0.007, 0.15
+    r = size / 2
+    x = np.linspace(-0.45 * r, 0.0, 40)  # the upper-left arc of one grain resting on a layer
+    z = base + size + r + np.sqrt(r * r - x * x)
+    assert fit_flank(x, z, base, float(z.max()), size) is None
+    # grain tops along a 20 deg flank, 1.2 sizes apart: the line through them
+    tops = np.arange(6) * 1.2 * size
+    bumps = [(t + dx, base + np.tan(np.radians(20.0)) * t + r + np.sqrt(r * r - dx * dx))
+             for t in tops for dx in np.linspace(-0.3 * r, 0.3 * r, 7)]
+    bx, bz = np.array(bumps).T
+    fit = fit_flank(bx, bz, base - r, float(bz.max()) + 0.1 * size, size)
+    assert fit is not None and np.ptp(fit["x_range"]) >= MIN_FIT_SPAN * size
+    assert fit["angle"] == pytest.approx(20.0, abs=0.5)
+
+
+def test_reduced_hopper_on_the_cpu_holds_the_physics(tmp_path):
+    from sdfdem.cli import main as cli_main
+    from sdfdem.scene import read_json
+
     scene = get_scene("hopper")
     options = option_defaults(scene, scale=0.15, particles=120, duration=1.6, min_settle_time=0.4,
                               max_settle_time=0.8, sample_every=0.02)
-    m = run_scene(scene, options, device="cpu", progress=False)
+    m = run_scene(scene, options, device="cpu", progress=False, json_path=str(tmp_path / "run.json"))
     s = {k: np.asarray(v) for k, v in m["series"].items()}
     n = m["particle_count"]
     assert n == 120 and m["time"] == pytest.approx(1.6)
@@ -77,6 +101,16 @@ def test_reduced_hopper_on_the_cpu_holds_the_physics():
     assert np.all(np.diff(s["retained"][~before]) <= 0), "nothing climbs back onto the plate"
     piles = m["piles"]["upper"]
     assert piles["crest_z"] > options.plate_height + 2 * m["shape"]["bounding_radius"], "the pile stands up"
-    assert m["upper_left_angle"] is not None and m["upper_right_angle"] is not None
-    assert 5.0 < m["upper_mean_angle"] < 45.0
+    # a slice 1.3 grains wide heaps a few grains on the plate: each flank has an angle only where its
+    # fit runs over two grain tops or more; the floor piles are larger and must have one
+    for side in ("left", "right"):
+        fit = piles[side]
+        assert fit is None or fit["x_range"][1] - fit["x_range"][0] >= 2 * m["shape"]["bounding_radius"]
+    floor = [a for p in m["lower_angles"].values() for a in p.values() if a is not None]
+    assert floor and all(5.0 < a < 45.0 for a in floor), floor
     assert s["kinetic"][-1] < 0.05 * s["kinetic"].max(), "the system calms down after draining"
+    # `sdfdem analyse` redoes the analysis from the saved arrays and finds the same piles
+    assert cli_main(["analyse", str(tmp_path / "run.json"), "--out", str(tmp_path / "again.json")]) == 0
+    again = read_json(str(tmp_path / "again.json"))
+    for key in ("retained", "in_flight_at_end", "upper_left_angle", "upper_right_angle", "lower_angles", "mean_angle"):
+        assert again[key] == read_json(str(tmp_path / "run.json"))[key], key
