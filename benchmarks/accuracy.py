@@ -14,6 +14,8 @@ centre height must be the exact support height sqrt(n^T M n), M = R diag(a^2, b^
 the floor must carry m g (under so light a load every model rests on the lowest node, so this
 measures the faceting of the mesh). ``ellipsoid_pair``: two ellipsoids pressed together at a fixed pose; the
 contact force (magnitude and direction) against the finest setting (icosphere level 6, area model).
+``cube_rest``: a 1 cm cube set flat on a plane under g (box mesh subdivided flat 0-3 times: 8 to 386
+nodes): the floor must carry m g and the cube must not drift over 1 s of rest.
 
 Sweeps: surface nodes (icosphere levels 2-6: 162 to 40962 nodes) for each contact model (the
 paper's per-node Hertz averaged, the same summed, and the area-weighted pressure model); the SDF
@@ -187,6 +189,43 @@ def ellipsoid_rest(device, level, model) -> dict:
             "height": height}
 
 
+def cube_rest(device, subdivisions, model) -> dict:
+    """A 1 cm cube set flat on a plane under full gravity: after 0.5 s of settling, held 1 s more.
+    The floor must carry m g and the cube must not drift (by symmetry any drift is numerical)."""
+    import trimesh
+
+    from sdfdem import Features, Material, SceneBuilder, Shape
+    from sdfdem.errors import SimulationError
+    from sdfdem.transforms import quat_to_matrix
+
+    side = 0.01
+    mesh = trimesh.creation.box(extents=(side, side, side))
+    for _ in range(subdivisions):  # flat subdivision: the new vertices lie on the faces
+        mesh = mesh.subdivide()
+    shape = Shape.from_trimesh(mesh, name="cube")
+    mat = Material(2000.0, 1e7, 0.2, restitution=0.3, friction=0.5)
+    g = 9.81
+    bld = SceneBuilder(gravity=(0.0, 0.0, -g))
+    bld.add_particle(shape, mat, position=(0.0, 0.0, 0.5 * side + 1e-5))
+    bld.add_plane((0, 0, 0), (0, 0, 1), mat)
+    dt = bld.suggest_time_step().suggested
+    sim = bld.build(device, dt=dt, features=Features(**MODELS[model]), time_step_check="off")
+    row = {"problem": "cube_rest", "model": model, "level": subdivisions, "nodes": shape.node_count, "dt": dt}
+    try:
+        sim.step(int(round(0.5 / dt)))
+        x1, r1 = sim.positions()[0].copy(), quat_to_matrix(sim.orientations()[:1])[0]
+        sim.step(int(round(1.0 / dt)))
+    except SimulationError as exc:  # recorded: the summing rule stiffens a face with many nodes beyond the guidance
+        return {**row, "error": str(exc)}
+    x2, r2 = sim.positions()[0], quat_to_matrix(sim.orientations()[:1])[0]
+    mg = float(sim.masses()[0] * g)
+    tilt = float(np.degrees(np.arccos(np.clip((np.trace(r1.T @ r2) - 1.0) / 2.0, -1.0, 1.0))))
+    return {**row, "force_error": float(-sim.wall_reactions()[0, 2] / mg - 1.0),
+            "drift_horizontal_m": float(np.linalg.norm(x2[:2] - x1[:2])), "drift_vertical_m": float(abs(x2[2] - x1[2])),
+            "rotation_drift_deg": tilt, "kinetic_end_j": float(sim.energies()["kinetic"]),
+            "kinetic_over_mg_side": float(sim.energies()["kinetic"] / (mg * side))}
+
+
 def ellipsoid_pair_force(device, level, model) -> np.ndarray:
     """Initial contact force between two ellipsoids at a fixed pose (overlap about 3 % of c)."""
     from sdfdem import Features, Material, SceneBuilder, Shape
@@ -215,6 +254,7 @@ def static_rows(device, levels) -> list[dict]:
                          "force_error": float(np.linalg.norm(f) / np.linalg.norm(reference) - 1.0),
                          "direction_error_deg": float(np.degrees(np.arccos(min(1.0, cos)))),
                          "reference_force": reference.tolist()})
+    rows += [cube_rest(device, sub, model) for model in MODELS for sub in (0, 1, 2, 3)]
     return rows
 
 
@@ -279,11 +319,25 @@ def static_markdown(result) -> str:
     lines = [f"## Static problems, {result['device_name']} ({result['platform']['cpu']}), Warp {result['warp']}", "",
              "ellipsoid_rest: relative error of the resting height against the exact support height, and of the "
              "floor force against m g. ellipsoid_pair: error of the contact force's magnitude and direction against "
-             "the finest setting (area model, icosphere level 6: 40962 nodes).", "",
+             "the finest setting (area model, icosphere level 6: 40962 nodes). cube_rest: a 1 cm cube set flat on a "
+             "plane under g, floor force against m g after 0.5 s, and its drift over the next 1 s (horizontal and "
+             "vertical displacement, rotation).", "",
              "| problem | model | nodes | height err | force err | direction err [deg] |", "|---|---|---|---|---|---|"]
     for r in result["static"]:
+        if r["problem"] == "cube_rest":
+            continue
         lines.append(f"| {r['problem']} | {r['model']} | {r['nodes']} | {r.get('height_error', float('nan')):.2e} | "
                      f"{r['force_error']:+.3e} | {r.get('direction_error_deg', float('nan')):.2f} |")
+    cubes = [r for r in result["static"] if r["problem"] == "cube_rest"]
+    if cubes:
+        lines += ["", "| cube_rest model | nodes | floor force / m g - 1 | horizontal drift [m] | vertical drift [m] | "
+                  "rotation drift [deg] | KE at end / (m g side) |", "|---|---|---|---|---|---|---|"]
+        for r in cubes:
+            if "error" in r:
+                lines.append(f"| {r['model']} | {r['nodes']} | stopped by the health check: {r['error'][:90]}... | | | | |")
+                continue
+            lines.append(f"| {r['model']} | {r['nodes']} | {r['force_error']:+.2e} | {r['drift_horizontal_m']:.1e} | "
+                         f"{r['drift_vertical_m']:.1e} | {r['rotation_drift_deg']:.1e} | {r['kinetic_over_mg_side']:.1e} |")
     return "\n".join(lines) + "\n"
 
 

@@ -6,6 +6,7 @@ For every workload and size: the build, the first step (kernel compilation and g
 steady-state steps are timed apart, with device synchronisation; a second, eager pass times each
 stage of the step (broad phase, narrow phase, walls, reduction, integration) with a
 synchronisation after every launch. A workload that produces no candidate pairs is refused.
+The paper's scenes (the sphere collision and the hopper, doors shut) are timed the same way.
 Results are stamped with the device name, core count, Warp version, commit and date.
 """
 
@@ -23,7 +24,9 @@ import warp as wp
 from sdfdem.devices import quiet_warp, resolve_device
 from sdfdem.plotting import pyplot
 from sdfdem.runner import set_deterministic
-from sdfdem.scene import platform_info, write_json
+from sdfdem.scene import option_defaults, platform_info, write_json
+from sdfdem.scenes import get_scene
+from sdfdem.simulator import Simulator
 
 from .workloads import granular_pack
 
@@ -74,8 +77,8 @@ def measure(builder_fn, device, *, dt=5e-5, settle=400, min_steps=20, target_s=2
     dev = resolve_device(device)
     mem0 = _device_used_mib(dev)
     t0 = time.perf_counter()
-    builder = builder_fn()
-    sim = builder.build(dev, dt=dt)
+    built = builder_fn(dev)
+    sim = built if isinstance(built, Simulator) else built.build(dev, dt=dt)  # a scene builds its own simulator
     wp.synchronize_device(dev)
     build_s = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -101,7 +104,7 @@ def measure(builder_fn, device, *, dt=5e-5, settle=400, min_steps=20, target_s=2
     stages = profile_stages(sim, profile_steps)
     n = sim.model.particle_count
     return {
-        "particles": n, "dt": dt, "steps_timed": steps, "build_s": build_s, "first_steps_s": first_s,
+        "particles": n, "dt": sim.dt, "steps_timed": steps, "build_s": build_s, "first_steps_s": first_s,
         "step_s": step_s, "steps_per_s": 1.0 / step_s, "particle_steps_per_s": n / step_s,
         "pairs": pairs, "contacts": contacts, "contacts_per_particle": contacts / n,
         "node_tests_per_s": 2 * pairs * sim.model.max_nodes / step_s,
@@ -172,7 +175,7 @@ def run_device(device: str, quick: bool, out: str) -> dict:
     for label, kw in variants.items():
         # without walls the pack falls freely: 1000 timed steps (0.05 s, a 1.2 cm fall) keep it inside the
         # health check's domain (the full run's 2 s of steps let it fall out and stopped the suite)
-        r = measure(lambda: granular_pack(n_feat, "sphere", spacing=1.001, jitter=0.0, **kw), dev, target_s=target,
+        r = measure(lambda _dev: granular_pack(n_feat, "sphere", spacing=1.001, jitter=0.0, **kw), dev, target_s=target,
                     settle=100, require_pairs=label != "no gravity", max_steps=1000 if label == "no walls" else 200000)
         result["features"][label] = r
         save()
@@ -180,7 +183,7 @@ def run_device(device: str, quick: bool, out: str) -> dict:
     # the cost of run-to-run deterministic atomics (Warp's deterministic mode; CUDA only changes)
     set_deterministic(True)
     try:
-        r = measure(lambda: granular_pack(n_feat, "sphere", spacing=1.001, jitter=0.0), dev, target_s=target, settle=100)
+        r = measure(lambda _dev: granular_pack(n_feat, "sphere", spacing=1.001, jitter=0.0), dev, target_s=target, settle=100)
         print(f"{dev.name} features 'deterministic' N={n_feat}: {r['step_s'] * 1e3:.3f} ms/step", flush=True)
     except Exception as exc:  # recorded, not hidden: the rest of the suite still runs
         r = {"error": f"{type(exc).__name__}: {exc}"}
@@ -192,7 +195,7 @@ def run_device(device: str, quick: bool, out: str) -> dict:
     for kind_shape in ("sphere", "ellipsoid", "rock"):
         rows = []
         for n in sizes:
-            rows.append(measure(lambda: granular_pack(n, kind_shape, spacing=1.001, jitter=0.0), dev, target_s=target,
+            rows.append(measure(lambda _dev: granular_pack(n, kind_shape, spacing=1.001, jitter=0.0), dev, target_s=target,
                                 settle=100 if quick else 400))
             print(f"{dev.name} pack {kind_shape} N={n}: {rows[-1]['steps_per_s']:.1f} steps/s, "
                   f"{rows[-1]['particle_steps_per_s']:.3g} particle-steps/s, {rows[-1]['contacts_per_particle']:.2f} "
@@ -202,8 +205,21 @@ def run_device(device: str, quick: bool, out: str) -> dict:
         result["scaling_slopes"][f"pack_{kind_shape}"] = _fit_slope([r["particles"] for r in rows],
                                                                     [r["step_s"] for r in rows])
     n_gas = sizes[-1]
-    result["workloads"]["gas_sphere"] = [measure(lambda: granular_pack(n_gas, "sphere", gas=True, gravity=False),
+    result["workloads"]["gas_sphere"] = [measure(lambda _dev: granular_pack(n_gas, "sphere", gas=True, gravity=False),
                                                  dev, target_s=target, settle=20, require_pairs=False)]
+    save()
+    # the paper's scenes as their CLI builds them: the sphere collision (2 bodies) and the hopper with
+    # its doors shut, timed once its particles have fallen onto them (full size on CUDA; a slice on the
+    # CPU, smaller still with --quick)
+    collision = get_scene("collision")
+    result["workloads"]["scene_collision"] = [measure(
+        lambda d: collision.build(option_defaults(collision, shape="sphere"), d), dev, target_s=target, settle=20,
+        require_pairs=False)]
+    save()
+    hopper = get_scene("hopper")
+    size = {} if dev.is_cuda else ({"scale": 0.15, "particles": 120} if quick else {"scale": 0.25})
+    result["workloads"]["scene_hopper"] = [measure(lambda d: hopper.build(option_defaults(hopper, **size), d), dev,
+                                                   target_s=target, settle=3000 if quick else 4000)]
     save(partial=False)
     with open(os.path.join(out, f"suite_{tag}.md"), "w") as f:
         f.write(markdown(result))

@@ -14,7 +14,7 @@ def test_quick_suite_writes_well_formed_results(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     result = json.loads((tmp_path / "suite_cpu_quick.json").read_text())
     assert result["device_name"] and result["warp"] and result["date"] and result["platform"]["cpu_count"] >= 1
-    for name in ("pack_sphere", "pack_ellipsoid", "pack_rock", "gas_sphere"):
+    for name in ("pack_sphere", "pack_ellipsoid", "pack_rock", "gas_sphere", "scene_collision", "scene_hopper"):
         rows = result["workloads"][name]
         assert rows, name
         for r in rows:
@@ -22,8 +22,8 @@ def test_quick_suite_writes_well_formed_results(tmp_path):
             assert r["steps_per_s"] > 0 and r["particle_steps_per_s"] > 0
             assert set(r["stage_s"]) >= {"broad phase", "narrow phase", "integration"}
             assert r["first_steps_s"] > 0 and r["build_s"] > 0
-        if name != "gas_sphere":
-            assert all(r["pairs"] > 0 for r in rows), "a pack must produce candidate pairs"
+        if name not in ("gas_sphere", "scene_collision"):
+            assert all(r["pairs"] > 0 for r in rows), "a pack (and the hopper on its doors) must produce candidate pairs"
     assert set(result["features"]) == {"all on", "no friction", "no damping", "no gravity", "no walls", "deterministic"}
     assert "error" not in result["features"]["deterministic"] and result["partial"] is False
     assert all(v is not None for v in result["scaling_slopes"].values())
