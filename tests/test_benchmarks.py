@@ -30,3 +30,17 @@ def test_quick_suite_writes_well_formed_results(tmp_path):
     md = (tmp_path / "suite_cpu_quick.md").read_text()
     assert "| pack_sphere |" in md and "feature set" in md
     assert (tmp_path / "suite_cpu_quick_scaling.png").stat().st_size > 5000
+
+
+def test_stability_table_collects_the_figures_the_cases_record(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "benchmarks.stability_table", "--out", str(tmp_path), "-k",
+                          "rayleigh or far_from_the_origin"], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    result = json.loads((tmp_path / "stability_cpu.json").read_text())
+    rows = {r["test"]: r for r in result["rows"]}
+    assert set(rows) == {"test_rayleigh_time_step_of_a_steel_sphere",
+                         "test_scene_far_from_the_origin_matches_the_scene_at_the_origin[cpu]"}
+    far = rows["test_scene_far_from_the_origin_matches_the_scene_at_the_origin[cpu]"]
+    assert far["outcome"] == "passed" and far["figures"]["dt_s"] == 2e-5
+    assert 0.0 <= far["figures"]["position_difference_m"] < 1e-7, "the figure the test asserts on"
+    assert "| `test_scene_far_from_the_origin" in (tmp_path / "stability_cpu.md").read_text()

@@ -1,4 +1,7 @@
-"""Stiff and extreme cases: each states what must happen (tests of the engine's guards and limits)."""
+"""Stiff and extreme cases: each states what must happen (tests of the engine's guards and limits).
+
+The cases record their figures (dt used, energy change, deepest overlap, ...) with pytest's
+``record_property``; ``python -m benchmarks.stability_table`` runs this file and tabulates them."""
 
 import math
 import warnings
@@ -28,36 +31,42 @@ def drop_scene(youngs, speed=0.5, radius=0.005, density=2500.0):
 
 
 @pytest.mark.parametrize("youngs", [1e7, 1e9, 2e11])
-def test_stiff_materials_are_stable_with_the_suggested_time_step(youngs, device):
+def test_stiff_materials_are_stable_with_the_suggested_time_step(youngs, device, record_property):
     b = drop_scene(youngs)
     dt = b.suggest_time_step().suggested
-    sim = b.build(device, dt=dt, time_step_check="error")
+    sim = b.build(device, dt=dt, time_step_check="error", features=Features(track_max_depth=True))
     e0 = sim.energies()["total"]
     peak = e0
     for _ in range(20):
         sim.step(max(1, int(8e-3 / dt / 20)))  # 8 ms: the fall, the impact and the rebound
         peak = max(peak, sim.energies()["total"])
+    record_property("dt_s", dt)
+    record_property("energy_peak_over_start", peak / e0 - 1.0)
+    record_property("max_depth_over_radius", sim.max_depth() / 0.005)
     assert np.all(np.isfinite(sim.positions()))
     assert peak <= e0 * (1 + 1e-3), "energy stays bounded (it can only be dissipated)"
     assert sim.velocities()[0, 2] > 0.0, "it has bounced"
 
 
 @pytest.mark.parametrize("youngs", [1e7, 2e11])
-def test_a_time_step_ten_times_too_large_is_refused_or_warned_never_nan(youngs, device):
+def test_a_time_step_ten_times_too_large_is_refused_or_warned_never_nan(youngs, device, record_property):
     b = drop_scene(youngs, speed=2.0)
     dt = 10.0 * b.suggest_time_step().suggested
     with pytest.raises(InputError, match=r"exceeds the guidance.*use dt <= "):
         b.build(device, dt=dt, time_step_check="error")
     with pytest.warns(TimeStepWarning, match="Rayleigh time step"):
         sim = b.build(device, dt=dt)
+    record_property("dt_s", dt)
     try:
         sim.step(int(0.02 / dt) + 1)
+        record_property("outcome", "warned, ran to the end")
     except SimulationError as exc:  # stopped by the health check, state rolled back
         assert "detected at step" in str(exc)
+        record_property("outcome", "warned, stopped by the health check at step " + str(exc).split("detected at step ")[1].split(";")[0])
     assert np.all(np.isfinite(sim.positions())) and np.all(np.isfinite(sim.velocities()))
 
 
-def test_high_speed_impact_does_not_tunnel_through_a_wall_or_a_particle(device):
+def test_high_speed_impact_does_not_tunnel_through_a_wall_or_a_particle(device, record_property):
     """At 30 m/s the paper's soft material (E = 0.01 GPa) would overlap more than the radius by
     Hertz theory: the set-up says so. A wall still stops the particle (its normal never flips), and
     a stiff enough pair (E = 10 GPa) bounces off each other instead of passing through."""
@@ -72,6 +81,8 @@ def test_high_speed_impact_does_not_tunnel_through_a_wall_or_a_particle(device):
     with pytest.warns(SoftContactWarning, match="would overlap up to"):
         sim = b.build(device, dt=dt, time_step_check="error")
     sim.step(int(2.5e-3 / dt))
+    record_property("wall_dt_s", dt)
+    record_property("wall_rebound_speed_m_s", float(sim.velocities()[0, 2]))
     assert sim.positions()[0, 2] > -0.01 and sim.velocities()[0, 2] > 10.0, "it bounced off the floor"
     stiff = Material(2000.0, 1e10, 0.2, restitution=0.8)
     b = SceneBuilder()
@@ -83,11 +94,13 @@ def test_high_speed_impact_does_not_tunnel_through_a_wall_or_a_particle(device):
         sim = b.build(device, dt=dt, time_step_check="error")
         sim.step(int(2.5e-3 / dt))
     x, v = sim.positions(), sim.velocities()
+    record_property("pair_dt_s", dt)
+    record_property("pair_rebound_speeds_m_s", [float(v[0, 0]), float(v[1, 0])])
     assert x[0, 0] > x[1, 0] and v[0, 0] > 20.0 > -20.0 > v[1, 0], "the two spheres bounced off each other"
 
 
 @pytest.mark.parametrize("ratio_kind", ["mass", "size"])
-def test_extreme_mass_or_size_ratio_conserves_momentum(ratio_kind, device):
+def test_extreme_mass_or_size_ratio_conserves_momentum(ratio_kind, device, record_property):
     light = Material(2.0, 1e7, 0.2)
     heavy = Material(2000.0, 1e7, 0.2)
     b = SceneBuilder()
@@ -107,13 +120,17 @@ def test_extreme_mass_or_size_ratio_conserves_momentum(ratio_kind, device):
     e0 = sim.energies()["kinetic"]
     sim.step(int(0.01 / dt))
     p1 = (mass[:, None] * sim.velocities()).sum(0)
+    record_property("dt_s", dt)
+    record_property("momentum_error", float(np.linalg.norm(p1 - p0) / np.linalg.norm(p0)))
+    record_property("kinetic_after_over_before", sim.energies()["kinetic"] / e0)
+    record_property("max_depth_over_small_radius", sim.max_depth() / r1)
     assert sim.max_depth() > 0.0, "they met"
     assert np.linalg.norm(p1 - p0) < 1e-5 * np.linalg.norm(p0)
     assert sim.energies()["kinetic"] <= e0 * 1.01
     assert sim.velocities()[0, 0] < 0.5, "the small one bounced"
 
 
-def test_deep_initial_overlap_separates_within_an_energy_bound(device):
+def test_deep_initial_overlap_separates_within_an_energy_bound(device, record_property):
     """Two spheres placed 50 % overlapping: pushed apart, and the kinetic energy they leave with is at
     most the elastic energy stored at the start (nothing is created)."""
     mat = Material(2000.0, 1e7, 0.2, restitution=0.5)
@@ -128,11 +145,13 @@ def test_deep_initial_overlap_separates_within_an_energy_bound(device):
     assert stored > 0.0
     sim.step(int(0.02 / dt))
     x = sim.positions()
+    record_property("dt_s", dt)
+    record_property("kinetic_after_over_stored_elastic", sim.energies()["kinetic"] / stored)
     assert x[1, 0] - x[0, 0] > 2 * r, "separated"
     assert sim.energies()["kinetic"] <= 1.05 * stored, "no explosion of energy beyond what was stored"
 
 
-def test_scene_far_from_the_origin_matches_the_scene_at_the_origin(device):
+def test_scene_far_from_the_origin_matches_the_scene_at_the_origin(device, record_property):
     """A scene offset by 1 km gives the same relative motion: centres are float64 and pair geometry
     is computed relative to one centre."""
     results = []
@@ -147,6 +166,9 @@ def test_scene_far_from_the_origin_matches_the_scene_at_the_origin(device):
         sim = b.build(device, dt=2e-5)
         sim.step(5000)
         results.append((sim.positions() - o, sim.velocities()))
+    record_property("dt_s", 2e-5)
+    record_property("position_difference_m", float(np.abs(results[0][0] - results[1][0]).max()))
+    record_property("velocity_difference_m_s", float(np.abs(results[0][1] - results[1][1]).max()))
     assert np.allclose(results[0][0], results[1][0], atol=1e-7)
     assert np.allclose(results[0][1], results[1][1], atol=1e-5)
 
@@ -189,7 +211,7 @@ FLAKE_ROCKS = pytest.mark.xfail(reason="the averaging rule's limit cycle (see te
 @pytest.mark.parametrize("name,reduction", [
     pytest.param(n, r, marks=FLAKE_ROCKS) if (n, r) == ("flake", "average") else (n, r)
     for n in sorted(EXTREME) for r in ("average", "sum")])
-def test_extreme_shapes_fall_stably_and_come_to_rest(name, reduction, device):
+def test_extreme_shapes_fall_stably_and_come_to_rest(name, reduction, device, record_property):
     """Needles and flakes (aspect ratio 0.1), a torus (non-convex), a cube landing flat or tipping off
     an edge: no energy is gained, and each comes to rest lying on its broadest side."""
     from sdfdem.transforms import quat_from_euler_deg, rotate
@@ -205,15 +227,22 @@ def test_extreme_shapes_fall_stably_and_come_to_rest(name, reduction, device):
     sim = b.build(device, dt=dt, features=Features(track_energy=True, reduction=reduction), time_step_check="error")
     e0 = sim.energies()["total"]
     mg = sim.masses()[0] * 9.81
+    record_property("dt_s", dt)
+    peak = e0
     for _ in range(20):  # 1.2 s
         sim.step(int(0.06 / dt))
+        peak = max(peak, sim.energies()["total"])
+        record_property("energy_peak_minus_start_j", peak - e0)
+        record_property("kinetic_end_over_mgr", sim.energies()["kinetic"] / (mg * shape.bounding_radius))
         assert sim.energies()["total"] <= e0 + 1e-6 * abs(e0), "energy must not grow"
+    record_property("floor_force_over_mg_minus_1", float(-sim.wall_reactions()[0, 2] / mg - 1.0))
+    record_property("rest_height_m", float(sim.positions()[0, 2]))
     assert sim.energies()["kinetic"] < 1e-8 * mg * shape.bounding_radius, "at rest"
     assert -sim.wall_reactions()[0, 2] == pytest.approx(mg, rel=1e-3)
     assert sim.positions()[0, 2] == pytest.approx(rest_height, rel=0.03), "lying on its broadest side"
 
 
-def test_a_settled_pile_stays_at_rest_for_1e5_steps(device):
+def test_a_settled_pile_stays_at_rest_for_1e5_steps(device, record_property):
     """A square pyramid of 14 spheres in a box, settled for 2 s, then held for 1e5 steps (8 s): the
     kinetic energy per particle stays below 1e-7 m g R and keeps falling, and no centre moves more
     than 5 % of a radius. (Soft Hertz contacts damp slow rocking weakly, so the last settling takes
@@ -242,6 +271,10 @@ def test_a_settled_pile_stays_at_rest_for_1e5_steps(device):
     for _ in range(10):
         sim.step(10000)  # 1e5 steps in all
         ke.append(sim.energies()["kinetic"] / len(pts) / mgr)
+    record_property("dt_s", dt)
+    record_property("kinetic_per_particle_over_mgr_max", max(ke))
+    record_property("kinetic_per_particle_over_mgr_last", ke[-1])
+    record_property("centre_drift_over_radius", float(np.max(np.linalg.norm(sim.positions() - x0, axis=1)) / r))
     assert max(ke) < 1e-7 and ke[-1] < ke[0], ke
     assert np.max(np.linalg.norm(sim.positions() - x0, axis=1)) < 0.05 * r, "the pile does not creep"
     assert np.all(sim.positions()[:9, 2] < 1.01 * r) and sim.positions()[-1, 2] > r + 1.9 * h, "still a pyramid"
