@@ -130,14 +130,21 @@ def samplers_main(dev, args) -> dict:
     result = {"device_name": dev.name, "platform": platform_info(dev), "warp": wp.config.version, "quick": args.quick,
               "grid": grid_rows, "impact": impact_rows,
               "command": _command(args.argv)}
-    os.makedirs(args.out, exist_ok=True)
-    tag = ("cpu" if dev.is_cpu else "cuda") + ("_quick" if args.quick else "")
-    write_json(os.path.join(args.out, f"accuracy_samplers_{tag}.json"), result)
-    text = samplers_markdown(result)
-    with open(os.path.join(args.out, f"accuracy_samplers_{tag}.md"), "w") as f:
+    _write(args.out, f"accuracy_samplers_{_tag(dev, args.quick)}", result, samplers_markdown(result))
+    return result
+
+
+def _tag(dev, quick: bool) -> str:
+    return ("cpu" if dev.is_cpu else "cuda") + ("_quick" if quick else "")
+
+
+def _write(out: str, name: str, result: dict, text: str) -> None:
+    """``out/name.json`` and ``out/name.md``; the markdown is printed too."""
+    os.makedirs(out, exist_ok=True)
+    write_json(os.path.join(out, f"{name}.json"), result)
+    with open(os.path.join(out, f"{name}.md"), "w") as f:
         f.write(text)
     print(text)
-    return result
 
 
 def _command(argv) -> str:
@@ -291,13 +298,9 @@ def main(argv=None):
     result = {"device_name": dev.name, "platform": platform_info(dev), "warp": wp.config.version, "quick": args.quick,
               "rows": rows, "recommended": recommend(rows),
               "command": _command(argv)}
-    os.makedirs(args.out, exist_ok=True)
-    tag = ("cpu" if dev.is_cpu else "cuda") + ("_quick" if args.quick else "")
-    write_json(os.path.join(args.out, f"accuracy_{tag}.json"), result)
-    with open(os.path.join(args.out, f"accuracy_{tag}.md"), "w") as f:
-        f.write(markdown(result))
-    _plot(result, os.path.join(args.out, f"accuracy_{tag}.png"))
-    print(markdown(result))
+    name = f"accuracy_{_tag(dev, args.quick)}"
+    _write(args.out, name, result, markdown(result))
+    _plot(result, os.path.join(args.out, f"{name}.png"))
     return result
 
 
@@ -305,13 +308,7 @@ def static_main(dev, levels, args) -> dict:
     result = {"device_name": dev.name, "platform": platform_info(dev), "warp": wp.config.version,
               "static": static_rows(dev, [lv for lv in levels if lv < 6]),
               "command": _command(args.argv)}
-    os.makedirs(args.out, exist_ok=True)
-    tag = "cpu" if dev.is_cpu else "cuda"
-    write_json(os.path.join(args.out, f"accuracy_static_{tag}.json"), result)
-    text = static_markdown(result)
-    with open(os.path.join(args.out, f"accuracy_static_{tag}.md"), "w") as f:
-        f.write(text)
-    print(text)
+    _write(args.out, f"accuracy_static_{_tag(dev, False)}", result, static_markdown(result))
     return result
 
 

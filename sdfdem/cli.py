@@ -44,6 +44,17 @@ def _summary_line(metrics: dict) -> str:
             f"in {metrics['wall_time_s']:.2f} s ({metrics['steps_per_s']:.0f} steps/s){'; ' + extra if extra else ''}")
 
 
+def _read_run(json_path: str) -> dict:
+    """A scene run's metrics (with its arrays) from ``sdfdem run ... --json``; anything else is refused."""
+    from .errors import InputError
+    from .scene import read_json
+
+    metrics = read_json(json_path)
+    if "scene" not in metrics:
+        raise InputError(f"{json_path!r} is not the JSON of a scene run (sdfdem run ... --json)")
+    return metrics
+
+
 def main(argv: list[str] | None = None) -> int:
     from . import scenes as _  # noqa: F401  (fail early if the package is broken)
     from .scenes import get_scene, names
@@ -81,24 +92,14 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{key:22s} {value}")
             return 0
         if args.command == "plot":
-            from .scene import read_json
-
-            metrics = read_json(args.json_path)
-            if "scene" not in metrics:
-                print(f"sdfdem: error: {args.json_path!r} is not the JSON of a scene run (sdfdem run ... --json)",
-                      file=sys.stderr)
-                return 2
+            metrics = _read_run(args.json_path)
             get_scene(metrics["scene"]).plot(metrics, args.png_path)
             print(f"wrote {args.png_path}")
             return 0
         if args.command == "analyse":
-            from .scene import read_json, write_json
+            from .scene import write_json
 
-            metrics = read_json(args.json_path)
-            if "scene" not in metrics:
-                print(f"sdfdem: error: {args.json_path!r} is not the JSON of a scene run (sdfdem run ... --json)",
-                      file=sys.stderr)
-                return 2
+            metrics = _read_run(args.json_path)
             out = get_scene(metrics["scene"]).reanalyse(metrics)
             from . import __version__
 
