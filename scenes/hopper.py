@@ -15,8 +15,14 @@ Stated assumptions (the paper does not give them; none is chosen to match a resu
   thickness 5 mm, walls of the particles' material.
 - ellipsoid semi-axes a = 4.3 mm (size 8.6 mm = longest axis, as the paper measures size by the
   farthest vertex), c = 0.65 a (AR = l3/l1), middle b = sqrt(a c) (between prolate and oblate).
-- generation: a jittered cubic lattice of spacing 1.15 bounding diameters, filling the box above
-  the plate from 1 mm over it, random orientations, at rest (seeded by ``--seed``).
+- generation (``--release lattice``, the default): a jittered cubic lattice of spacing 1.15
+  bounding diameters, filling the box above the plate from 1 mm over it, random orientations, at
+  rest (seeded by ``--seed``). The paper "generates the particles at random in the upper half of
+  the box"; ``--release random`` does that: centres placed one at a time at uniformly random
+  points of a layer above the plate (random sequential addition, bounding spheres apart), the
+  layer as tall as holds the particles at a bounding-sphere volume fraction of 0.25
+  (``RANDOM_FILL``; dilute enough that placement never jams). The lattice stays the default so
+  that the committed runs remain reproducible; the two are compared in the README.
 - doors open once the particles have settled, when their mean speed falls below 5 mm/s, but not
   before 0.5 s and at the latest at 3 s; the opening time goes into the JSON.
 - friction regularisation speed v_eps = 1 mm/s (eq. 17 has one; the paper does not give it).
@@ -28,7 +34,8 @@ import math
 
 import numpy as np
 
-from sdfdem.analysis import FIT_BAND, MIN_FIT_SPAN, hopper_piles, resting_mask, world_vertices
+from sdfdem.analysis import (FIT_BAND, MIN_FIT_SPAN, heap_mass_balance, hopper_piles, resting_mask, triangle_angle,
+                             triangle_count, world_vertices)
 from sdfdem.builder import SceneBuilder
 from sdfdem.errors import InputError
 from sdfdem.features import ContactReduction, Features, SdfSampler
@@ -85,6 +92,8 @@ class HopperScene(Scene):
         parser.add_argument("--min-settle-time", type=float, default=0.5)
         parser.add_argument("--max-settle-time", type=float, default=3.0)
         parser.add_argument("--door-time", type=float, default=None, help="open the doors at this time instead [s]")
+        parser.add_argument("--release", choices=["lattice", "random"], default="lattice",
+                            help="initial positions: jittered lattice, or random sequential addition (the paper's)")
         parser.add_argument("--cells-across", type=int, default=48, help="SDF cells across a particle (48)")
         parser.add_argument("--sampler", choices=[r.value for r in SdfSampler], default="dense",
                             help="how the SDF grid is read: dense array, wp.Volume, or 3D texture (see SdfSampler)")
@@ -127,7 +136,9 @@ class HopperScene(Scene):
             b.add_box((0.5 * off, y_mid, z_mid), (off, y_size, t), material, name="shelf_left")
             b.add_box((L - 0.5 * off, y_mid, z_mid), (off, y_size, t), material, name="shelf_right")
 
-        positions = _lattice(count, shape.bounding_radius, (L, W), H, rng)
+        release = getattr(options, "release", "lattice")  # runs saved before --release existed used the lattice
+        place = _lattice if release == "lattice" else _random_release
+        positions = place(count, shape.bounding_radius, (L, W), H, rng)
         b.add_particles(shape, material, positions, orientations=random_quaternion(rng, count))
         sim = b.build(device, dt=options.dt, friction_speed=options.friction_speed,
                       features=Features(reduction=options.reduction, sampler=options.sampler))
@@ -189,7 +200,8 @@ class HopperScene(Scene):
         x, q = sim.positions(), sim.orientations()
         # the vertices as the arrays file stores them (float32), so that `sdfdem analyse` repeats this exactly
         verts = self._shape.vertices.astype(np.float32).astype(np.float64)
-        piles = pile_metrics(x, q, verts, self._shape.bounding_radius, o.plate_height, o.plate_thickness, g)
+        piles = pile_metrics(x, q, verts, self._shape.bounding_radius, o.plate_height, o.plate_thickness, g,
+                             self._shape.volume, PAPER[o.sample])
         inside = bool(np.all((x[:, 0] > 0) & (x[:, 0] < g["box"][0]) & (x[:, 1] > 0) & (x[:, 1] < g["box"][1])
                              & (x[:, 2] > 0)))
         arrays = {"shape_vertices": self._shape.vertices.astype(np.float32),
@@ -222,7 +234,8 @@ class HopperScene(Scene):
         out = dict(metrics)
         out.update(pile_metrics(arrays["final_positions"], arrays["final_orientations"],
                                 arrays["shape_vertices"].astype(np.float64), metrics["shape"]["bounding_radius"],
-                                o["plate_height"], o["plate_thickness"], g))
+                                o["plate_height"], o["plate_thickness"], g, metrics["shape"]["volume"],
+                                PAPER[metrics["sample"]]))
         return out
 
     def state_dict(self):
@@ -249,12 +262,15 @@ class HopperScene(Scene):
 
 
 def pile_metrics(x: np.ndarray, q: np.ndarray, shape_vertices: np.ndarray, radius: float, plate_height: float,
-                 plate_thickness: float, geometry: dict) -> dict:
+                 plate_thickness: float, geometry: dict, particle_volume: float | None = None,
+                 paper: dict | None = None) -> dict:
     """The hopper's analysis of a final state (one shape): retained count, resting particles and
     the repose angles of the stagnant pile and the floor piles (``sdfdem.analysis.hopper_piles``).
 
     ``x``: centres [m], shape (n, 3); ``q``: orientations (x, y, z, w), shape (n, 4);
-    ``shape_vertices``: the particle's mesh vertices in its body frame [m], shape (v, 3)."""
+    ``shape_vertices``: the particle's mesh vertices in its body frame [m], shape (v, 3);
+    ``particle_volume`` [m^3] and ``paper`` (its counts and angles) add the stagnant heap's mass
+    balance (``sdfdem.analysis.heap_mass_balance``)."""
     piled = resting_mask(x, radius, [0.0, plate_height])
     on_plate = piled & (x[:, 2] > plate_height)
     on_floor = piled & (x[:, 2] < plate_height - plate_thickness)
@@ -263,7 +279,7 @@ def pile_metrics(x: np.ndarray, q: np.ndarray, shape_vertices: np.ndarray, radiu
                          world_vertices(x[on_floor], q[on_floor], [shape_vertices], ids[on_floor]),
                          plate_x=tuple(geometry["plate_x"]), plate_top=plate_height, box_x=(0.0, geometry["box"][0]),
                          particle_size=2.0 * radius)
-    return {
+    out = {
         "retained": int(np.count_nonzero(x[:, 2] > plate_height)),
         "in_flight_at_end": int(np.count_nonzero(~piled)),
         "upper_left_angle": piles["upper"]["left_angle"],
@@ -276,6 +292,23 @@ def pile_metrics(x: np.ndarray, q: np.ndarray, shape_vertices: np.ndarray, radiu
         "piles": piles,
         "analysis": {"fit_band": list(FIT_BAND), "min_fit_span_sizes": MIN_FIT_SPAN},
     }
+    if particle_volume is not None:
+        up = piles["upper"]
+        bal = heap_mass_balance(up["contour_x"], up["contour_z"], plate_x=tuple(geometry["plate_x"]),
+                                plate_top=plate_height, width=geometry["box"][1], particle_volume=particle_volume,
+                                count=int(np.count_nonzero(on_plate & (x[:, 0] > geometry["plate_x"][0])
+                                                           & (x[:, 0] < geometry["plate_x"][1]))),
+                                bin_width=2.0 * radius / 8.0)
+        if paper is not None:
+            # the paper calls its stagnant pile a triangle: what its numbers need on this plate
+            bal["random_close_packing"] = RANDOM_CLOSE_PACKING
+            bal["packing_needed_by_paper"] = float(paper["retained"] / triangle_count(bal, paper["mean_angle"], 1.0))
+            bal["packing_needed_by_experiment"] = [float(n / triangle_count(bal, paper["mean_angle_experiment"], 1.0))
+                                                   for n in paper["retained_experiment"]]
+            bal["count_at_paper_angle_rcp"] = float(triangle_count(bal, paper["mean_angle"], RANDOM_CLOSE_PACKING))
+            bal["angle_holding_retained_rcp"] = triangle_angle(bal, out["retained"], RANDOM_CLOSE_PACKING)
+        out["heap"] = bal
+    return out
 
 
 def _lattice(count: int, radius: float, box_xy: tuple[float, float], plate_height: float,
@@ -298,6 +331,47 @@ def _lattice(count: int, radius: float, box_xy: tuple[float, float], plate_heigh
     pos[:, 1] = y0 + ii[:, 1] * spacing
     pos[:, 2] = plate_height + radius + jitter + 1e-3 + ii[:, 2] * spacing
     return pos + rng.uniform(-jitter, jitter, size=pos.shape)
+
+
+#: Random close packing of equal spheres (~0.64; AR 0.65 ellipsoids pack to about 0.70): the densest
+#: a poured heap can be, used to bound what a triangular heap of a given angle holds.
+RANDOM_CLOSE_PACKING = 0.64
+
+#: Bounding-sphere volume fraction of the layer that ``--release random`` fills (random sequential
+#: addition of spheres jams near 0.38; at 0.25 a free spot is found within a few tries).
+RANDOM_FILL = 0.25
+
+
+def _random_release(count: int, radius: float, box_xy: tuple[float, float], plate_height: float,
+                    rng: np.random.Generator, max_tries: int = 1000) -> np.ndarray:
+    """``count`` centres at uniformly random points of a layer above the plate, placed one at a time
+    and kept only where the bounding sphere overlaps no earlier one (random sequential addition).
+    The layer starts 1 mm over the plate and is as tall as holds them at ``RANDOM_FILL``."""
+    margin = radius + 1e-4
+    lo = np.array([margin, margin, plate_height + radius + 1e-3])
+    span_xy = np.array(box_xy) - 2.0 * margin
+    if np.any(span_xy <= 0.0):
+        raise InputError(f"the box ({box_xy[0]} x {box_xy[1]} m) is narrower than one particle ({2 * radius:.4f} m)")
+    height = count * (4.0 / 3.0) * math.pi * radius**3 / (RANDOM_FILL * box_xy[0] * box_xy[1])
+    hi = lo + np.array([span_xy[0], span_xy[1], height])
+    cell = 2.0 * radius  # a cell holds at most a few centres; neighbours lie in the 27 cells around
+    grid: dict[tuple[int, int, int], list[int]] = {}
+    pos = np.empty((count, 3))
+    min_d2 = (2.0 * radius) ** 2
+    for i in range(count):
+        for _ in range(max_tries):
+            p = rng.uniform(lo, hi)
+            c = tuple((p // cell).astype(int))
+            near = [j for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)
+                    for j in grid.get((c[0] + dx, c[1] + dy, c[2] + dz), ())]
+            if not near or np.min(np.sum((pos[near] - p) ** 2, axis=1)) >= min_d2:
+                break
+        else:
+            raise InputError(f"random release: no free place for particle {i} of {count} after {max_tries} tries; "
+                             "use --release lattice or fewer particles")
+        pos[i] = p
+        grid.setdefault(c, []).append(i)
+    return pos
 
 
 SCENE = HopperScene()

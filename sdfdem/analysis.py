@@ -206,3 +206,48 @@ def hopper_piles(upper_points: np.ndarray, lower_points: np.ndarray, *, plate_x:
     both = upper_angles + lower_angles
     result["mean_angle"] = float(np.mean(both)) if both else None
     return result
+
+
+def heap_mass_balance(contour_x: np.ndarray, contour_z: np.ndarray, *, plate_x: tuple[float, float],
+                      plate_top: float, width: float, particle_volume: float, count: int,
+                      bin_width: float) -> dict:
+    """How much a heap on the plate holds, against the triangle its angle allows.
+
+    A stagnant heap whose toes sit at the plate's edges (the openings) and whose flanks stand at
+    angle θ has the cross-section (Lp/2)² tan θ (Lp: plate length between the openings), so at a
+    packing fraction φ across the box's width W it holds N(θ) = φ W (Lp/2)² tan θ / V particles of
+    volume V. From the heap's upper contour this gives its cross-section A (contour height above
+    the plate summed over the bins), its packing φ = N V / (A W), its crest height h and the angle
+    atan(h / (Lp/2)) of the triangle under the crest; ``triangle_count`` and ``triangle_angle``
+    convert between angle and count at that φ (a count and an angle that disagree with it cannot
+    both describe one heap on this plate).
+
+    Args:
+        contour_x, contour_z: the heap's upper contour over the plate, one point per bin (NaN: an
+            empty bin) [m], shape (nbins,).
+        plate_x: x extent of the plate between the openings [m]; plate_top: its top [m].
+        width: the box's width W [m]; particle_volume: V [m^3]; count: particles on the plate.
+        bin_width: the contour's bin width [m].
+    """
+    height = np.nan_to_num(np.asarray(contour_z, dtype=float) - plate_top, nan=0.0).clip(min=0.0)
+    area = float(np.sum(height) * bin_width)
+    half = 0.5 * (plate_x[1] - plate_x[0])
+    crest = float(height.max()) if height.size else 0.0
+    phi = count * particle_volume / (area * width) if area > 0.0 else None
+    return {"area_m2": area, "crest_height": crest, "packing_fraction": phi,
+            "crest_angle": float(np.degrees(np.arctan2(crest, half))), "plate_half_length": half,
+            "width": width, "particle_volume": particle_volume}
+
+
+def triangle_count(balance: dict, angle_deg: float, packing_fraction: float | None = None) -> float:
+    """Particles a triangular heap at ``angle_deg`` holds on the plate (see heap_mass_balance)."""
+    phi = packing_fraction if packing_fraction is not None else balance["packing_fraction"]
+    return phi * balance["width"] * balance["plate_half_length"] ** 2 * np.tan(np.radians(angle_deg)) \
+        / balance["particle_volume"]
+
+
+def triangle_angle(balance: dict, count: float, packing_fraction: float | None = None) -> float:
+    """Angle [deg] of the triangular heap that holds ``count`` particles (see heap_mass_balance)."""
+    phi = packing_fraction if packing_fraction is not None else balance["packing_fraction"]
+    return float(np.degrees(np.arctan(count * balance["particle_volume"]
+                                      / (phi * balance["width"] * balance["plate_half_length"] ** 2))))

@@ -114,3 +114,50 @@ def test_reduced_hopper_on_the_cpu_holds_the_physics(tmp_path):
     again = read_json(str(tmp_path / "again.json"))
     for key in ("retained", "in_flight_at_end", "upper_left_angle", "upper_right_angle", "lower_angles", "mean_angle"):
         assert again[key] == read_json(str(tmp_path / "run.json"))[key], key
+
+
+def test_mass_balance_of_a_triangular_heap():
+    """A heap whose contour is the triangle of angle theta over the plate: its cross-section is
+    (Lp/2)^2 tan(theta), a count placed in it at packing phi reads back as phi, and the triangle
+    that holds that count has angle theta (the conversions the README's consistency check uses)."""
+    from sdfdem.analysis import heap_mass_balance, triangle_angle, triangle_count
+
+    plate, top, width, volume, bw = (0.035, 0.145), 0.15, 0.06, 1.8e-7, 0.007 / 8
+    half = 0.5 * (plate[1] - plate[0])
+    for angle, phi in ((15.0, 0.6), (25.4, 0.55)):
+        xs = np.arange(plate[0] + 0.5 * bw, plate[1], bw)
+        zs = top + np.tan(np.radians(angle)) * np.minimum(xs - plate[0], plate[1] - xs)
+        zs[3] = np.nan  # an empty bin counts as no height
+        area = half**2 * np.tan(np.radians(angle))
+        count = phi * width * area / volume
+        bal = heap_mass_balance(xs, zs, plate_x=plate, plate_top=top, width=width, particle_volume=volume,
+                                count=count, bin_width=bw)
+        assert bal["area_m2"] == pytest.approx(area, rel=2e-3)
+        assert bal["packing_fraction"] == pytest.approx(phi, rel=2e-3)
+        assert bal["crest_angle"] == pytest.approx(angle, abs=0.2)
+        assert triangle_count(bal, angle) == pytest.approx(count, rel=2e-3)
+        assert triangle_angle(bal, count) == pytest.approx(angle, abs=0.1)
+        # at twice the packing the same count needs a flatter triangle: tan halves
+        assert np.tan(np.radians(triangle_angle(bal, count, 2 * bal["packing_fraction"]))) == \
+            pytest.approx(0.5 * np.tan(np.radians(triangle_angle(bal, count))), rel=1e-9)
+
+
+def test_random_release_places_particles_apart_above_the_plate():
+    """--release random (the paper's generation): bounding spheres never overlap, every centre
+    lies inside the box above the plate, the layer holds them at RANDOM_FILL, and a seed repeats."""
+    from scenes.hopper import RANDOM_FILL, _random_release
+
+    r, box, plate = 0.0035, (0.18, 0.06), 0.15
+    pos = _random_release(1596, r, box, plate, np.random.default_rng(3))
+    d = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    assert d.min() >= 2 * r
+    assert np.all(pos[:, 0] >= r) and np.all(pos[:, 0] <= box[0] - r)
+    assert np.all(pos[:, 1] >= r) and np.all(pos[:, 1] <= box[1] - r)
+    assert pos[:, 2].min() >= plate + r
+    layer = pos[:, 2].max() - pos[:, 2].min()
+    fill = 1596 * 4 / 3 * np.pi * r**3 / (layer * (box[0] - 2 * r) * (box[1] - 2 * r))
+    assert fill == pytest.approx(RANDOM_FILL * box[0] * box[1] / ((box[0] - 2 * r) * (box[1] - 2 * r)), rel=0.02)
+    assert np.array_equal(pos, _random_release(1596, r, box, plate, np.random.default_rng(3)))
+    # not a lattice: the x coordinates do not cluster on a few columns
+    assert len(np.unique(np.round(pos[:, 0] / (0.2 * r)))) > 100
