@@ -49,6 +49,7 @@ SAMPLES = {
     "spheres": {"particles": 1596, "size": 0.007},
     "ellipsoids": {"particles": 1600, "size": 0.0086, "aspect_ratio": 0.65},
 }
+PAPER_BOX_WIDTH = 0.06  # [m] the box the paper's counts are for
 PAPER = {
     "spheres": {"retained": 278, "retained_experiment": (256, 281), "mean_angle": 15.02, "mean_angle_experiment": 15.89},
     "ellipsoids": {"retained": 391, "retained_experiment": (331, 368), "mean_angle": 25.40,
@@ -300,11 +301,15 @@ def pile_metrics(x: np.ndarray, q: np.ndarray, shape_vertices: np.ndarray, radiu
                                                            & (x[:, 0] < geometry["plate_x"][1]))),
                                 bin_width=2.0 * radius / 8.0)
         if paper is not None:
-            # the paper calls its stagnant pile a triangle: what its numbers need on this plate
+            # the paper calls its stagnant pile a triangle: what its numbers need on this plate (its
+            # counts scaled to this box's width, for a reduced slice)
+            per_width = geometry["box"][1] / PAPER_BOX_WIDTH
             bal["random_close_packing"] = RANDOM_CLOSE_PACKING
-            bal["packing_needed_by_paper"] = float(paper["retained"] / triangle_count(bal, paper["mean_angle"], 1.0))
-            bal["packing_needed_by_experiment"] = [float(n / triangle_count(bal, paper["mean_angle_experiment"], 1.0))
-                                                   for n in paper["retained_experiment"]]
+            bal["packing_needed_by_paper"] = float(per_width * paper["retained"]
+                                                   / triangle_count(bal, paper["mean_angle"], 1.0))
+            bal["packing_needed_by_experiment"] = [
+                float(per_width * n / triangle_count(bal, paper["mean_angle_experiment"], 1.0))
+                for n in paper["retained_experiment"]]
             bal["count_at_paper_angle_rcp"] = float(triangle_count(bal, paper["mean_angle"], RANDOM_CLOSE_PACKING))
             bal["angle_holding_retained_rcp"] = triangle_angle(bal, out["retained"], RANDOM_CLOSE_PACKING)
         out["heap"] = bal
