@@ -20,8 +20,9 @@ Stated assumptions (the paper does not give them; none is chosen to match a resu
   rest (seeded by ``--seed``). The paper "generates the particles at random in the upper half of
   the box"; ``--release random`` does that: centres placed one at a time at uniformly random
   points of a layer above the plate (random sequential addition, bounding spheres apart), the
-  layer as tall as holds the particles at a bounding-sphere volume fraction of 0.25
-  (``RANDOM_FILL``; dilute enough that placement never jams). The lattice stays the default so
+  layer as tall as holds the particles at 0.25 bounding-sphere volume per volume of the region
+  their centres may occupy (``RANDOM_FILL``; dilute enough that placement does not jam, also in a
+  reduced slice one or two particles wide). The lattice stays the default so
   that the committed runs remain reproducible; the two are compared in the README.
 - doors open once the particles have settled, when their mean speed falls below 5 mm/s, but not
   before 0.5 s and at the latest at 3 s; the opening time goes into the JSON.
@@ -351,13 +352,16 @@ def _random_release(count: int, radius: float, box_xy: tuple[float, float], plat
                     rng: np.random.Generator, max_tries: int = 1000) -> np.ndarray:
     """``count`` centres at uniformly random points of a layer above the plate, placed one at a time
     and kept only where the bounding sphere overlaps no earlier one (random sequential addition).
-    The layer starts 1 mm over the plate and is as tall as holds them at ``RANDOM_FILL``."""
+    The layer starts 1 mm over the plate and is as tall as gives ``RANDOM_FILL`` bounding-sphere
+    volume per volume of the region the centres may occupy."""
     margin = radius + 1e-4
     lo = np.array([margin, margin, plate_height + radius + 1e-3])
     span_xy = np.array(box_xy) - 2.0 * margin
     if np.any(span_xy <= 0.0):
         raise InputError(f"the box ({box_xy[0]} x {box_xy[1]} m) is narrower than one particle ({2 * radius:.4f} m)")
-    height = count * (4.0 / 3.0) * math.pi * radius**3 / (RANDOM_FILL * box_xy[0] * box_xy[1])
+    # the layer's height: bounding spheres fill RANDOM_FILL of the volume their centres may occupy
+    # (in a slice one or two particles wide that is much less than the box: it jams sooner)
+    height = count * (4.0 / 3.0) * math.pi * radius**3 / (RANDOM_FILL * span_xy[0] * span_xy[1])
     hi = lo + np.array([span_xy[0], span_xy[1], height])
     cell = 2.0 * radius  # a cell holds at most a few centres; neighbours lie in the 27 cells around
     grid: dict[tuple[int, int, int], list[int]] = {}

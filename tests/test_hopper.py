@@ -144,7 +144,8 @@ def test_mass_balance_of_a_triangular_heap():
 
 def test_random_release_places_particles_apart_above_the_plate():
     """--release random (the paper's generation): bounding spheres never overlap, every centre
-    lies inside the box above the plate, the layer holds them at RANDOM_FILL, and a seed repeats."""
+    lies inside the box above the plate, the layer holds them at RANDOM_FILL, a seed repeats, and a
+    reduced slice fills too."""
     from scenes.hopper import RANDOM_FILL, _random_release
 
     r, box, plate = 0.0035, (0.18, 0.06), 0.15
@@ -157,7 +158,10 @@ def test_random_release_places_particles_apart_above_the_plate():
     assert pos[:, 2].min() >= plate + r
     layer = pos[:, 2].max() - pos[:, 2].min()
     fill = 1596 * 4 / 3 * np.pi * r**3 / (layer * (box[0] - 2 * r) * (box[1] - 2 * r))
-    assert fill == pytest.approx(RANDOM_FILL * box[0] * box[1] / ((box[0] - 2 * r) * (box[1] - 2 * r)), rel=0.02)
+    assert fill == pytest.approx(RANDOM_FILL, rel=0.02)
     assert np.array_equal(pos, _random_release(1596, r, box, plate, np.random.default_rng(3)))
+    # a reduced slice 1.5 cm wide (--scale 0.25) places its 399 without jamming
+    slice_ = _random_release(399, r, (box[0], 0.25 * box[1]), plate, np.random.default_rng(0))
+    assert slice_[:, 1].max() <= 0.25 * box[1] - r
     # not a lattice: the x coordinates do not cluster on a few columns
     assert len(np.unique(np.round(pos[:, 0] / (0.2 * r)))) > 100
