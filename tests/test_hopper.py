@@ -146,7 +146,7 @@ def test_random_release_places_particles_apart_above_the_plate():
     """--release random (the paper's generation): bounding spheres never overlap, every centre
     lies inside the box above the plate, the layer holds them at RANDOM_FILL, a seed repeats, and a
     reduced slice fills too."""
-    from scenes.hopper import RANDOM_FILL, _random_release
+    from sdfdem.scenes.hopper import RANDOM_FILL, _random_release
 
     r, box, plate = 0.0035, (0.18, 0.06), 0.15
     pos = _random_release(1596, r, box, plate, np.random.default_rng(3))
