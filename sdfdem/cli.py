@@ -36,6 +36,15 @@ def _run_parser(scene) -> argparse.ArgumentParser:
     return parser
 
 
+def _analysis_line(metrics: dict) -> str:
+    """A scene's analysed figures in one line (what `sdfdem analyse` found)."""
+    keys = [k for k in ("retained", "upper_mean_angle", "lower_mean_angle", "mean_angle") if k in metrics]
+    parts = [f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], (int, float)) else f"{k}=-" for k in keys]
+    heap = metrics.get("heap") or {}
+    parts += [f"heap_{k}={heap[k]:.4g}" for k in ("crest_angle", "packing_fraction") if heap.get(k) is not None]
+    return f"{metrics['scene']}: " + ", ".join(parts)
+
+
 def _summary_line(metrics: dict) -> str:
     keys = [k for k in ("kinetic_ratio", "max_depth_over_radius", "rotational_fraction_after", "retained")
             if k in metrics]
@@ -106,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
             out["reanalysed_by"] = f"sdfdem {__version__}"
             write_json(args.out or args.json_path, out)
             print(f"wrote {args.out or args.json_path}")
+            print(_analysis_line(out))
             return 0
         scene = get_scene(args.scene)
         options = _run_parser(scene).parse_args(argv[2:])

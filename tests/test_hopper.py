@@ -79,7 +79,7 @@ def test_a_flank_on_a_single_grain_has_no_repose_angle():
     assert fit["angle"] == pytest.approx(20.0, abs=0.5)
 
 
-def test_reduced_hopper_on_the_cpu_holds_the_physics(tmp_path):
+def test_reduced_hopper_on_the_cpu_holds_the_physics(tmp_path, capsys):
     from sdfdem.cli import main as cli_main
     from sdfdem.scene import read_json
 
@@ -111,6 +111,7 @@ def test_reduced_hopper_on_the_cpu_holds_the_physics(tmp_path):
     assert s["kinetic"][-1] < 0.05 * s["kinetic"].max(), "the system calms down after draining"
     # `sdfdem analyse` redoes the analysis from the saved arrays and finds the same piles
     assert cli_main(["analyse", str(tmp_path / "run.json"), "--out", str(tmp_path / "again.json")]) == 0
+    assert f"retained={m['retained']}" in capsys.readouterr().out
     again = read_json(str(tmp_path / "again.json"))
     for key in ("retained", "in_flight_at_end", "upper_left_angle", "upper_right_angle", "lower_angles", "mean_angle"):
         assert again[key] == read_json(str(tmp_path / "run.json"))[key], key
