@@ -64,7 +64,10 @@ def _hull(points: np.ndarray) -> np.ndarray:
     def half(seq):
         out = []
         for q in seq:
-            while len(out) >= 2 and np.cross(out[-1] - out[-2], q - out[-2]) <= 0:
+            while len(out) >= 2:
+                a, b = out[-1] - out[-2], q - out[-2]
+                if a[0] * b[1] - a[1] * b[0] > 0:  # a left turn: keep (np.cross of 2-D vectors is deprecated)
+                    break
                 out.pop()
             out.append(q)
         return out
@@ -104,6 +107,13 @@ def _draw_hopper_frame(ax, metrics: dict, positions, orientations, *, fits: bool
             pad = 0.15 * (hi - lo)
             x_line = np.linspace(lo - pad, hi + pad, 20)
             ax.plot(100 * x_line, 100 * (fit["slope"] * x_line + fit["intercept"]), "r-", lw=1.4)
+        paper = metrics.get("paper")
+        if paper and "mean_angle" in paper:  # the triangle the paper's angle gives on this plate (README)
+            (a, b), slope = g["plate_x"], np.tan(np.radians(paper["mean_angle"]))
+            mid = 0.5 * (a + b)
+            ax.plot([100 * a, 100 * mid, 100 * b], [100 * zp, 100 * (zp + slope * (mid - a)), 100 * zp], "b--", lw=0.9,
+                    label=f"triangle at the paper's {paper['mean_angle']:.1f} deg")
+            ax.legend(loc="upper right", fontsize=6, frameon=False)
     ax.set_xlim(-1, 100 * L + 1)
     ax.set_ylim(-1, 100 * min(H, zp + 0.12))
     ax.set_aspect("equal")

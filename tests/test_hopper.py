@@ -112,6 +112,10 @@ def test_reduced_hopper_on_the_cpu_holds_the_physics(tmp_path, capsys):
     # `sdfdem analyse` redoes the analysis from the saved arrays and finds the same piles
     assert cli_main(["analyse", str(tmp_path / "run.json"), "--out", str(tmp_path / "again.json")]) == 0
     assert f"retained={m['retained']}" in capsys.readouterr().out
+    # the pictures: final side view (fitted lines, the paper's triangle), a strip of moments, the series
+    assert cli_main(["plot", str(tmp_path / "run.json"), str(tmp_path / "run.png")]) == 0
+    for name in ("run.png", "run_strip.png", "run_series.png"):
+        assert (tmp_path / name).stat().st_size > 10_000, name
     again = read_json(str(tmp_path / "again.json"))
     for key in ("retained", "in_flight_at_end", "upper_left_angle", "upper_right_angle", "lower_angles", "mean_angle"):
         assert again[key] == read_json(str(tmp_path / "run.json"))[key], key
