@@ -138,8 +138,7 @@ class HopperScene(Scene):
             b.add_box((0.5 * off, y_mid, z_mid), (off, y_size, t), material, name="shelf_left")
             b.add_box((L - 0.5 * off, y_mid, z_mid), (off, y_size, t), material, name="shelf_right")
 
-        release = getattr(options, "release", "lattice")  # runs saved before --release existed used the lattice
-        place = _lattice if release == "lattice" else _random_release
+        place = _lattice if options.release == "lattice" else _random_release
         positions = place(count, shape.bounding_radius, (L, W), H, rng)
         b.add_particles(shape, material, positions, orientations=random_quaternion(rng, count))
         sim = b.build(device, dt=options.dt, friction_speed=options.friction_speed,
@@ -264,15 +263,14 @@ class HopperScene(Scene):
 
 
 def pile_metrics(x: np.ndarray, q: np.ndarray, shape_vertices: np.ndarray, radius: float, plate_height: float,
-                 plate_thickness: float, geometry: dict, particle_volume: float | None = None,
-                 paper: dict | None = None) -> dict:
+                 plate_thickness: float, geometry: dict, particle_volume: float, paper: dict) -> dict:
     """The hopper's analysis of a final state (one shape): retained count, resting particles and
     the repose angles of the stagnant pile and the floor piles (``sdfdem.analysis.hopper_piles``).
 
     ``x``: centres [m], shape (n, 3); ``q``: orientations (x, y, z, w), shape (n, 4);
     ``shape_vertices``: the particle's mesh vertices in its body frame [m], shape (v, 3);
-    ``particle_volume`` [m^3] and ``paper`` (its counts and angles) add the stagnant heap's mass
-    balance (``sdfdem.analysis.heap_mass_balance``)."""
+    ``particle_volume`` [m^3] and ``paper`` (its counts and angles, ``PAPER``) for the stagnant
+    heap's mass balance (``sdfdem.analysis.heap_mass_balance``)."""
     piled = resting_mask(x, radius, [0.0, plate_height])
     on_plate = piled & (x[:, 2] > plate_height)
     on_floor = piled & (x[:, 2] < plate_height - plate_thickness)
@@ -294,26 +292,24 @@ def pile_metrics(x: np.ndarray, q: np.ndarray, shape_vertices: np.ndarray, radiu
         "piles": piles,
         "analysis": {"fit_band": list(FIT_BAND), "min_fit_span_sizes": MIN_FIT_SPAN},
     }
-    if particle_volume is not None:
-        up = piles["upper"]
-        bal = heap_mass_balance(up["contour_x"], up["contour_z"], plate_x=tuple(geometry["plate_x"]),
-                                plate_top=plate_height, width=geometry["box"][1], particle_volume=particle_volume,
-                                count=int(np.count_nonzero(on_plate & (x[:, 0] > geometry["plate_x"][0])
-                                                           & (x[:, 0] < geometry["plate_x"][1]))),
-                                bin_width=2.0 * radius / 8.0)
-        if paper is not None:
-            # the paper calls its stagnant pile a triangle: what its numbers need on this plate (its
-            # counts scaled to this box's width, for a reduced slice)
-            per_width = geometry["box"][1] / PAPER_BOX_WIDTH
-            bal["random_close_packing"] = RANDOM_CLOSE_PACKING
-            bal["packing_needed_by_paper"] = float(per_width * paper["retained"]
-                                                   / triangle_count(bal, paper["mean_angle"], 1.0))
-            bal["packing_needed_by_experiment"] = [
-                float(per_width * n / triangle_count(bal, paper["mean_angle_experiment"], 1.0))
-                for n in paper["retained_experiment"]]
-            bal["count_at_paper_angle_rcp"] = float(triangle_count(bal, paper["mean_angle"], RANDOM_CLOSE_PACKING))
-            bal["angle_holding_retained_rcp"] = triangle_angle(bal, out["retained"], RANDOM_CLOSE_PACKING)
-        out["heap"] = bal
+    up = piles["upper"]
+    bal = heap_mass_balance(up["contour_x"], up["contour_z"], plate_x=tuple(geometry["plate_x"]),
+                            plate_top=plate_height, width=geometry["box"][1], particle_volume=particle_volume,
+                            count=int(np.count_nonzero(on_plate & (x[:, 0] > geometry["plate_x"][0])
+                                                       & (x[:, 0] < geometry["plate_x"][1]))),
+                            bin_width=2.0 * radius / 8.0)
+    # the paper calls its stagnant pile a triangle: what its numbers need on this plate (its counts
+    # scaled to this box's width, for a reduced slice)
+    per_width = geometry["box"][1] / PAPER_BOX_WIDTH
+    bal["random_close_packing"] = RANDOM_CLOSE_PACKING
+    needed = triangle_count(bal, paper["mean_angle"], 1.0)  # at packing 1: the packing a count needs is count / this
+    needed_experiment = triangle_count(bal, paper["mean_angle_experiment"], 1.0)
+    bal["packing_needed_by_paper"] = float(per_width * paper["retained"] / needed)
+    bal["packing_needed_by_experiment"] = [float(per_width * n / needed_experiment)
+                                           for n in paper["retained_experiment"]]
+    bal["count_at_paper_angle_rcp"] = float(triangle_count(bal, paper["mean_angle"], RANDOM_CLOSE_PACKING))
+    bal["angle_holding_retained_rcp"] = triangle_angle(bal, out["retained"], RANDOM_CLOSE_PACKING)
+    out["heap"] = bal
     return out
 
 

@@ -89,8 +89,9 @@ def fit_flank(x: np.ndarray, z: np.ndarray, base: float | None, top: float, size
         size: a particle's size [m].
 
     Returns a dict (angle [deg], slope, intercept, x range and number of points used) or None when
-    too few points qualify or they span less than ``MIN_FIT_SPAN`` sizes. Used points: heights within ``FIT_BAND`` of the flank's height (and more
-    than one size above a support surface), lying within 2 % of a size of the upper convex hull of those
+    too few points qualify or they span less than ``MIN_FIT_SPAN`` sizes. Used points: heights within
+    ``FIT_BAND`` of the flank's height (and more than one size above a support surface), lying within
+    2 % of a size of the upper convex hull of those
     (the tops of the surface grains, not the gaps between them), and more than half a size inside
     the band's ends (where the band cuts through a grain rather than following its top).
     """

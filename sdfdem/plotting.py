@@ -108,7 +108,7 @@ def _draw_hopper_frame(ax, metrics: dict, positions, orientations, *, fits: bool
             x_line = np.linspace(lo - pad, hi + pad, 20)
             ax.plot(100 * x_line, 100 * (fit["slope"] * x_line + fit["intercept"]), "r-", lw=1.4)
         paper = metrics.get("paper")
-        if paper and "mean_angle" in paper:  # the triangle the paper's angle gives on this plate (README)
+        if paper:  # the triangle the paper's angle gives on this plate (README)
             (a, b), slope = g["plate_x"], np.tan(np.radians(paper["mean_angle"]))
             mid = 0.5 * (a + b)
             ax.plot([100 * a, 100 * mid, 100 * b], [100 * zp, 100 * (zp + slope * (mid - a)), 100 * zp], "b--", lw=0.9,
