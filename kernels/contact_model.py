@@ -170,6 +170,10 @@ def hertz_depth(f_el: float, e_star: float, r_star: float) -> float:
 #: Damping ratio of the rolling dashpot (Ai et al. 2011, Powder Technol. 206: 269, recommend 0.3),
 #: acting while the rolling moment is below its limit.
 ROLLING_DAMPING_RATIO = 0.3
+#: A contact node whose force has a component above this along the node's own outward unit normal is
+#: "reversed": the force pushes its body's surface out, towards the other body (cos 84 deg; a node
+#: pushed tangentially, as on the side face of a box pressed into a floor, is not).
+REVERSED_COSINE = 0.1
 
 _PAIR_LAW_CACHE = {}
 

@@ -20,7 +20,7 @@ import functools
 
 import warp as wp
 
-from .contact_model import make_contact_elastic, make_contact_energy, make_contact_force
+from .contact_model import REVERSED_COSINE, make_contact_elastic, make_contact_energy, make_contact_force
 from .pipeline import module_options
 from .sdf import SdfSample, sdf_sample, sdf_sample_texture, sdf_sample_volume
 
@@ -71,6 +71,7 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
         shape_node_count: wp.array(dtype=int),
         node_position: wp.array(dtype=wp.vec3),
         node_area: wp.array(dtype=float),
+        node_normal: wp.array(dtype=wp.vec3),
         particle_shape: wp.array(dtype=int),
         particle_material: wp.array(dtype=int),
         particle_radius: wp.array(dtype=float),
@@ -101,7 +102,10 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
         pair_elastic_out: wp.array(dtype=float),
         pair_point_out: wp.array(dtype=wp.vec3),
         pair_r2_out: wp.array(dtype=float),
+        pair_depth_out: wp.array(dtype=float),
         max_depth_out: wp.array(dtype=float),
+        reversed_out: wp.array(dtype=int),
+        reversed_depth_out: wp.array(dtype=float),
     ):
         tid = wp.tid()
         work = pair_total_in[0] * 2 * chunks_per_pair_dir
@@ -146,6 +150,8 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
             wn_sum = wp.vec3(0.0)
             wx_sum = wp.vec3(0.0)
             wr2_sum = float(0.0)
+            reversed_count = int(0)
+            reversed_deepest = float(0.0)
             for node in range(first_node, last_node):
                 rel = d_ab + wp.quat_rotate(q_b, node_position[nodes_b + node])
                 if wp.length_sq(rel) >= r_a * r_a:
@@ -165,6 +171,11 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                     continue
                 depth = -s.value
                 normal = wp.quat_rotate(q_a, s.gradient / grad_len)
+                depth_max = wp.max(depth_max, depth)
+                if wp.dot(normal, wp.quat_rotate(q_b, node_normal[nodes_b + node])) > REVERSED_COSINE:
+                    # the force pushes B's node out of B: past A's medial axis, the contact pulls
+                    reversed_count = reversed_count + 1
+                    reversed_deepest = wp.max(reversed_deepest, depth)
                 arm_a = rel + (0.5 * depth) * normal  # contact point x_c - x_a (eq. 9)
                 arm_b = arm_a - d_ab  # x_c - x_b
                 v_rel = particle_velocity_in[b] - particle_velocity_in[a]
@@ -204,8 +215,6 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                     t_b_sum = t_b_sum + wp.cross(arm_b, force_b)
                 if wp.static(track_energy):
                     e_sum = e_sum + contact_energy(depth, e_star, r_star, area_weight)
-                if wp.static(track_depth):
-                    depth_max = wp.max(depth_max, depth)
                 if wp.static(spring):
                     w = contact_elastic(depth, elastic_scale, area_weight, e_star, r_star)
                     w_sum = w_sum + w
@@ -215,6 +224,11 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                 count = count + 1
             if count == 0:
                 continue
+            wp.atomic_max(pair_depth_out, p, depth_max)
+            if reversed_count > 0:
+                wp.atomic_add(reversed_out, 0, reversed_count)
+                wp.atomic_max(reversed_out, 1, p + 1)
+                wp.atomic_max(reversed_depth_out, 0, reversed_deepest)
             if wp.static(track_depth):
                 wp.atomic_max(max_depth_out, 0, depth_max)
             if wp.static(spring):  # normal towards j, contact point relative to i
@@ -258,6 +272,7 @@ def clear_pair_sums(
     pair_elastic_out: wp.array(dtype=float),
     pair_point_out: wp.array(dtype=wp.vec3),
     pair_r2_out: wp.array(dtype=float),
+    pair_depth_out: wp.array(dtype=float),
 ):
     """Zero the accumulators of the filled slots (the spring law's too, where it is compiled in)."""
     tid = wp.tid()
@@ -269,6 +284,7 @@ def clear_pair_sums(
         pair_torque_j_out[p] = wp.vec3(0.0)
         pair_contacts_out[p] = 0
         pair_energy_out[p] = 0.0
+        pair_depth_out[p] = 0.0
         if spring:
             pair_normal_out[p] = wp.vec3(0.0)
             pair_elastic_out[p] = 0.0
@@ -282,15 +298,15 @@ def narrow_phase(model, state, contacts, pipe) -> None:
     sums = [c.pair_force, c.pair_torque_i, c.pair_torque_j, c.pair_contacts, c.pair_energy, c.pair_normal,
             c.pair_elastic, c.pair_point, c.pair_r2]
     pipe.launch(clear_pair_sums, dim=pipe.reduce_threads, inputs=[pipe.reduce_threads, c.pair_total, c.pair_slot],
-                outputs=sums)
+                outputs=[*sums, c.pair_depth])
     pipe.launch(
         make_narrow_phase_kernel(m.features, pipe.nodes_per_item, pipe.deterministic),
         dim=pipe.narrow_threads,
         inputs=[m.sdf_values, m.shape_sdf_offset, m.shape_sdf_dims, m.shape_sdf_origin, m.shape_sdf_dx,
                 m.shape_sdf_volume, m.shape_sdf_texture, m.shape_node_start, m.shape_node_count, m.node_position,
-                m.node_area, m.particle_shape, m.particle_material, m.particle_radius, m.particle_mass,
+                m.node_area, m.node_normal, m.particle_shape, m.particle_material, m.particle_radius, m.particle_mass,
                 len(m.materials), m.material_pair_e_star, m.material_pair_damping, m.material_pair_friction,
                 m.friction_speed, pipe.chunks, c.neighbors_per_particle, pipe.narrow_threads, s.position,
                 s.orientation, s.velocity, s.angular_velocity, c.pair_total, c.pair_slot, c.partner],
-        outputs=[*sums, c.max_depth],
+        outputs=[*sums, c.pair_depth, c.max_depth, c.reversed_contacts, c.reversed_depth],
     )

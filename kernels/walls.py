@@ -29,7 +29,12 @@ import functools
 
 import warp as wp
 
-from .contact_model import make_contact_elastic, make_contact_energy, make_contact_force, make_pair_law
+from .contact_model import (
+    make_contact_elastic,
+    make_contact_energy,
+    make_contact_force,
+    make_pair_law,
+)
 from .pipeline import module_options
 
 wp.set_module_options({"enable_backward": False})
@@ -154,6 +159,7 @@ def make_wall_contact_kernel(features, boxes: bool, deterministic: bool = False,
         wall_reaction_out: wp.array(dtype=wp.vec3),
         energy_out: wp.array(dtype=float),
         max_depth_out: wp.array(dtype=float),
+        reversed_out: wp.array(dtype=int),
     ):
         i, lane = wp.tid()
         lanes = wp.block_dim()
@@ -202,6 +208,7 @@ def make_wall_contact_kernel(features, boxes: bool, deterministic: bool = False,
             wn_sum = wp.vec3(0.0)
             wx_sum = wp.vec3(0.0)
             wr2_sum = float(0.0)
+            reversed_count = int(0)
             for k in range(lane, nodes, lanes):
                 node_arm = wp.quat_rotate(q, node_position[first + k])  # node - particle centre
                 depth = float(0.0)
@@ -215,6 +222,12 @@ def make_wall_contact_kernel(features, boxes: bool, deterministic: bool = False,
                         n = c.normal
                 if depth <= 0.0:
                     continue
+                if wp.static(boxes):
+                    if kind == WALL_BOX:  # pushed out of the far face, with the particle's centre beyond the near one
+                        push = wp.quat_rotate_inv(wall_orientation[w], n)
+                        reach = wp.dot(wp.vec3(wp.abs(push[0]), wp.abs(push[1]), wp.abs(push[2])), wall_half_extent[w])
+                        if wp.dot(push, wp.quat_rotate_inv(wall_orientation[w], centre_rel)) < -reach:
+                            reversed_count = reversed_count + 1
                 arm = node_arm + (0.5 * depth) * n  # contact point - particle centre
                 v_rel = v_i
                 if wp.static(rotation):
@@ -237,6 +250,9 @@ def make_wall_contact_kernel(features, boxes: bool, deterministic: bool = False,
                     wx_sum = wx_sum + weight * arm
                     wr2_sum = wr2_sum + weight * wp.dot(arm, arm)
                 count = count + 1
+            if reversed_count > 0:  # integer atomics: deterministic as they are
+                wp.atomic_add(reversed_out, 2, reversed_count)
+                wp.atomic_max(reversed_out, 3, i * wall_count + w + 1)
             # block sums (every lane gets them); the branches above depend on the particle only
             count = wp.tile_extract(wp.tile_sum(wp.tile(count)), 0)
             if count == 0:
@@ -307,6 +323,6 @@ def wall_contacts(model, state, control, contacts, pipe) -> None:
                 m.friction_speed, pipe.dt, m.wall_count, m.wall_kind, m.wall_position, m.wall_normal,
                 m.wall_orientation, m.wall_half_extent, m.wall_material, control.wall_active, s.position,
                 s.orientation, s.velocity, s.angular_velocity, c.wall_spring, c.wall_rolling],
-        outputs=[s.force, s.torque, c.wall_reaction, c.elastic_energy, c.max_depth],
+        outputs=[s.force, s.torque, c.wall_reaction, c.elastic_energy, c.max_depth, c.reversed_contacts],
         block_dim=WALL_LANES,
     )

@@ -62,6 +62,8 @@ class Model:
     """Surface nodes of all shapes in their body frames [m], vec3, shape (sum of node counts,)."""
     node_area: wp.array
     """Surface area each node stands for (a third of its triangles') [m^2], float32, same shape."""
+    node_normal: wp.array
+    """Outward unit normal of the surface at each node, in its body frame, vec3, same shape."""
 
     # materials (pair tables, row-major over (material a, material b))
     material_pair_e_star: wp.array
@@ -226,6 +228,15 @@ class Contacts:
     """Elastic energy of all contacts this step (``track_energy``) [J], float32, shape (1,)."""
     max_depth: wp.array
     """Largest contact depth since the last reset (``track_max_depth``) [m], float32, shape (1,)."""
+    pair_depth: wp.array
+    """Deepest contact node of each pair this step [m], float32, shape (S,)."""
+    reversed_contacts: wp.array
+    """Contact nodes pushed along their own outward normal since the last check (the contact has
+    turned attractive), or pushed through a box wall; see ``docs/design.md``, int32,
+    shape (4,): [pair nodes, 1 + the highest such pair slot, wall nodes, 1 + the highest such
+    particle * W + wall]."""
+    reversed_depth: wp.array
+    """Depth of the deepest such node since the last check [m], float32, shape (1,)."""
 
     #: What a step carries to the next: saved in checkpoints and at roll-back points.
     PERSISTENT = ("rebuild", "rebuild_count", "build_position", "pair_count", "partner", "pair_slot", "pair_total",

@@ -24,7 +24,7 @@ import warnings
 import numpy as np
 import warp as wp
 
-from .errors import CapacityError, SimulationError
+from .errors import CapacityError, InputError, SimulationError
 from .kernels.broad_phase import find_pairs
 from .kernels.health import HealthBuffers, measure_health
 from .kernels.integrate import integrate_begin, integrate_end
@@ -33,6 +33,7 @@ from .kernels.pair_reduce import reduce_pairs
 from .kernels.pipeline import Pipeline
 from .kernels.walls import wall_contacts
 from .model import Contacts, Control, Model, State
+from .overlaps import check_initial_overlaps, clear_reversed, reversed_report
 from .stability import TUNNELLING_FRACTION, contact_band
 
 
@@ -73,6 +74,7 @@ class Simulator:
         self._health = HealthBuffers(model.particle_count, self.device)
         self._compute_forces()  # forces of the initial configuration, for the first half kick
         self._init_health()
+        check_initial_overlaps(self)
         self._check("initial configuration")
         self.save_rollback_point()
 
@@ -241,6 +243,14 @@ class Simulator:
                 TunnellingWarning,
                 stacklevel=3,
             )
+        reversed_nodes = reversed_report(self)
+        if reversed_nodes:
+            clear_reversed(self)
+            if where == "initial configuration":
+                raise InputError(f"particles start overlapping so deeply that contacts pull instead of push "
+                                 f"(nodes pushed along their own outward normal): {reversed_nodes}; move them apart")
+            self._fail(f"contacts too deep to repel in {where}: {reversed_nodes}; likely dt = {self.dt:.3g} s is too "
+                       "large for the impact speeds, or particles were placed overlapping")
         most = int(self.contacts.pair_most_per_particle.numpy()[0])
         slots = self.contacts.neighbors_per_particle
         if most > slots:

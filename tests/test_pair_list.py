@@ -11,8 +11,13 @@ def cloud(n=60, seed=0, speed=0.0):
     rng = np.random.default_rng(seed)
     b = SceneBuilder()
     shape = Shape.icosphere(0.005, subdivisions=1, cells_across=16)
+    positions = []  # random centres at least 0.8 of a diameter apart: overlaps of at most 20 %
+    while len(positions) < n:
+        x = rng.uniform(0.0, 0.06, size=3)
+        if all(np.linalg.norm(x - y) >= 0.008 for y in positions):
+            positions.append(x)
     b.add_particles(shape, Material(2000.0, 1e7, 0.25, restitution=0.5, friction=0.3),
-                    positions=rng.uniform(0.0, 0.06, size=(n, 3)), velocities=rng.normal(scale=speed, size=(n, 3)))
+                    positions=np.array(positions), velocities=rng.normal(scale=speed, size=(n, 3)))
     return b
 
 

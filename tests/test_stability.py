@@ -135,16 +135,20 @@ def test_extreme_mass_or_size_ratio_conserves_momentum(ratio_kind, device, recor
 
 
 def test_deep_initial_overlap_separates_within_an_energy_bound(device, record_property):
-    """Two spheres placed 50 % overlapping: pushed apart, and the kinetic energy they leave with is at
+    """Two spheres placed 40 % overlapping (the deepest initial overlap the builder accepts with a warning;
+    50 % is refused, tests/test_careless.py): pushed apart, and the kinetic energy they leave with is at
     most the elastic energy stored at the start (nothing is created)."""
+    from sdfdem.overlaps import OverlapWarning
+
     mat = Material(2000.0, 1e7, 0.2, restitution=0.5)
     b = SceneBuilder()
     r = 0.005
     s = Shape.icosphere(r, cells_across=32)
-    b.add_particle(s, mat, position=(-0.5 * r, 0.0, 0.0))
-    b.add_particle(s, mat, position=(0.5 * r, 0.0, 0.0))
+    b.add_particle(s, mat, position=(-0.8 * r, 0.0, 0.0))
+    b.add_particle(s, mat, position=(0.8 * r, 0.0, 0.0))
     dt = b.suggest_time_step().suggested
-    sim = b.build(device, dt=dt, features=Features(track_energy=True), time_step_check="error")
+    with pytest.warns(OverlapWarning, match="start overlapping"):
+        sim = b.build(device, dt=dt, features=Features(track_energy=True), time_step_check="error")
     stored = sim.energies()["elastic"]
     assert stored > 0.0
     sim.step(int(0.02 / dt))
