@@ -2,7 +2,8 @@
 # One GPU batch in parts (one device call each): CUDA tests, step times against an older tree, and
 # the paper's full-size hopper under the spring law. Results go under $OUT (the device tool's folder).
 #   bash benchmarks/gpu_batch.sh PART [OLD_TREE]
-# PART: tests | tests-parallel | speed-new | speed-old | hopper | hopper-parallel | hopper-rolling | quick. OLD_TREE: a folder holding an older sdfdem package
+# PART: tests | tests-parallel | speed-new | speed-old | hopper | hopper-parallel | hopper-rolling |
+#       hopper-rolling-parallel | quick. tests-parallel stops each group after $TEST_TIMEOUT s (540). OLD_TREE: a folder holding an older sdfdem package
 # (its kernels/ and scenes/ inside it) and its benchmarks/, for the "old" rows of the comparison.
 set -uo pipefail
 part=$1; old=${2:-}
@@ -15,14 +16,15 @@ case $part in
 tests)  # every test that runs on cuda:0 (device-parametrised, or CUDA-only)
   timeout 420 python3 -m pytest -q -p no:cacheprovider -k "cuda" 2>&1 | tee "$out/pytest_cuda.log" | tail -12 ;;
 tests-parallel)  # the CUDA variants in four groups at once (the machine has 16 cores; each group compiles its own kernels)
-  groups=("test_friction.py test_pair_list.py test_checkpoint.py"
+  groups=("test_friction.py test_pair_list.py test_checkpoint.py test_careless.py"
           "test_stability.py"
           "test_collision.py test_backends.py test_features.py test_walls.py test_usd.py"
           "test_accuracy.py test_sdf.py test_hopper.py test_errors.py test_rotation.py test_shapes.py test_cli.py test_benchmarks.py")
   k=0
   for g in "${groups[@]}"; do
     k=$((k+1)); files=$(for f in $g; do printf 'tests/%s ' "$f"; done)
-    timeout 540 python3 -m pytest -q -p no:cacheprovider -rfEx -k "cuda" $files > "$out/pytest_cuda_$k.log" 2>&1 &
+    timeout "${TEST_TIMEOUT:-540}" python3 -m pytest -q -p no:cacheprovider -rfEx -k "cuda" $files \
+      > "$out/pytest_cuda_$k.log" 2>&1 &
   done
   wait
   tail -n 4 "$out"/pytest_cuda_*.log ;;
@@ -61,8 +63,8 @@ hopper)  # full size, both samples, seeds 0-2, the spring law with the paper's m
     done
   done
   tar -czf "$out/hopper_spring.tgz" -C "$runs" . ;;
-hopper-parallel)  # the same nine runs as hopper + hopper-rolling, all at once (the counts and angles do not
-  # depend on what else shares the GPU; the wall times in these JSONs do, so step times come from speed-new)
+hopper-parallel)  # the six spring-law runs of "hopper", all at once (the counts and angles do not depend on
+  # what else shares the GPU; the wall times in these JSONs do, so step times come from speed-new)
   runs=$(mktemp -d)
   for sample in spheres ellipsoids; do
     for seed in 0 1 2; do
@@ -70,6 +72,11 @@ hopper-parallel)  # the same nine runs as hopper + hopper-rolling, all at once (
         --friction spring --json "$runs/${sample}_spring_seed${seed}_cuda.json" > "$runs/${sample}_seed${seed}.log" 2>&1 &
     done
   done
+  wait
+  tail -n 2 "$runs"/*.log
+  tar -czf "$out/hopper_parallel.tgz" -C "$runs" . ;;
+hopper-rolling-parallel)  # the three soybean runs of "hopper-rolling", all at once
+  runs=$(mktemp -d)
   for seed in 0 1 2; do
     timeout 560 python3 -m sdfdem.app.cli run hopper --device cuda --quiet --sample spheres --seed $seed --friction spring \
       --rolling-friction 0.05 --json "$runs/spheres_spring_rolling0.05_seed${seed}_cuda.json" \
@@ -77,7 +84,7 @@ hopper-parallel)  # the same nine runs as hopper + hopper-rolling, all at once (
   done
   wait
   tail -n 2 "$runs"/*.log
-  tar -czf "$out/hopper_parallel.tgz" -C "$runs" . ;;
+  tar -czf "$out/hopper_rolling.tgz" -C "$runs" . ;;
 hopper-rolling)  # the spheres (the paper's soybeans) with the rolling friction Boac et al. 2010 calibrated for soybeans
   runs=$(mktemp -d)
   for seed in 0 1 2; do

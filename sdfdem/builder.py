@@ -47,7 +47,10 @@ class Wall:
 
 
 def _vec(name: str, value, n: int = 3) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be {n} numbers, got {value!r}") from None
     if arr.shape != (n,):
         raise InputError(f"{name} must have {n} components, got shape {arr.shape} ({value!r})")
     if not np.all(np.isfinite(arr)):
@@ -377,6 +380,13 @@ class SceneBuilder:
                 UserWarning,
                 stacklevel=2,
             )
+        from .memory import check_fits
+
+        estimate = self.memory_estimate(features=feats, neighbors_per_particle=int(neighbors_per_particle))
+        parts = ", ".join(f"{k} {v / 2**20:.1f} MiB" for k, v in estimate.parts.items())
+        check_fits(f"the scene ({n} particles: {parts})", estimate.total, dev if dev.is_cuda else None,
+                   f"use fewer particles, neighbors_per_particle < {neighbors_per_particle}, a coarser SDF "
+                   "(cells_across), or a device with more memory")
         model = self._build_model(dev, feats, float(friction_speed))
         report = None
         if time_step_check != "off":
@@ -412,6 +422,37 @@ class SceneBuilder:
         )
         sim.time_step_report = report
         return sim
+
+    def memory_estimate(self, *, features: Features | None = None, neighbors_per_particle: int | None = None,
+                        sampler: str | None = None):
+        """Bytes the simulator of this scene allocates, by part (:class:`sdfdem.memory.MemoryEstimate`);
+        nothing is built or allocated. ``features`` and ``neighbors_per_particle`` as for :meth:`build`."""
+        from .memory import MemoryEstimate
+
+        if not self._p_shape:
+            raise InputError("the scene has no particles; add some before asking for its memory")
+        feats = self._resolve_features(features)
+        k = DEFAULT_NEIGHBORS_PER_PARTICLE if neighbors_per_particle is None else int(neighbors_per_particle)
+        n, walls = self.particle_count, max(len(self.walls), 1)
+        est = MemoryEstimate()
+        # State (116 B) and its rollback copy; Model per particle (44 B); the pair list's per-particle arrays
+        est.add("particles", n * (2 * 116 + 44 + 2 * 24 + 8), f"{n} x 284 B (state, rollback copy, model)")
+        per_slot = 52 + (84 if feats.spring else 0)
+        rollback = 8 + (24 if feats.spring else 0)  # the persistent pair arrays' rollback copies
+        est.add("pair list", n * k * (per_slot + rollback),
+                f"{n} particles x {k} slots x {per_slot + rollback} B "
+                f"({'with' if feats.spring else 'no'} contact history)")
+        if feats.spring and feats.walls:
+            est.add("wall history", 2 * n * walls * 24, f"{n} particles x {walls} walls x 48 B")
+        dim = grid_dim(n)
+        est.add("hash grid", 16 * n + 8 * dim**3, f"{dim}^3 cells")
+        used = sorted(set(self._p_shape))
+        cells = sum(int(np.prod(self.shapes[s].sdf_layout()[0])) for s in used)
+        copies = 2 if (sampler or feats.sampler.value) == "volume" else 1
+        est.add("SDF grids", 4 * cells * copies, f"{len(used)} shape(s), {cells:,} nodes")
+        nodes = sum(self.shapes[s].node_count for s in used)
+        est.add("surface nodes", 16 * nodes, f"{nodes:,} nodes")
+        return est
 
     def suggest_time_step(self, impact_speed: float | None = None):
         """Time-step guidance for this scene (:class:`sdfdem.stability.TimeStepReport`); ``.suggested`` is
@@ -490,7 +531,7 @@ class SceneBuilder:
         n = self.particle_count
         used_shapes = sorted(set(self._p_shape))
         sdf_parts, offsets, dims, origins, dxs, node_parts, node_start, node_count = [], [], [], [], [], [], [], []
-        area_parts, volume_ids, textures, handles = [], [], [], []
+        area_parts, normal_parts, volume_ids, textures, handles = [], [], [], [], []
         sampler = feats.sampler.value
         offset = 0
         node_offset = 0
@@ -520,6 +561,7 @@ class SceneBuilder:
             offset += flat.size
             node_parts.append(np.asarray(shape.nodes, dtype=np.float32))
             area_parts.append(np.asarray(shape.node_areas, dtype=np.float32))
+            normal_parts.append(np.asarray(shape.node_normals, dtype=np.float32))
             node_start.append(node_offset)
             node_count.append(shape.node_count)
             node_offset += shape.node_count
@@ -577,6 +619,7 @@ class SceneBuilder:
             shape_node_count=arr(np.asarray(node_count, dtype=np.int32), int),
             node_position=arr(np.concatenate(node_parts).astype(np.float32), wp.vec3),
             node_area=arr(np.concatenate(area_parts).astype(np.float32), float),
+            node_normal=arr(np.concatenate(normal_parts).astype(np.float32), wp.vec3),
             material_pair_e_star=arr(e_star.ravel().astype(np.float32), float),
             material_pair_damping=arr(damping.ravel().astype(np.float32), float),
             material_pair_friction=arr(friction.ravel().astype(np.float32), float),
@@ -676,6 +719,9 @@ def _allocate_contacts(dev, model: Model, neighbors: int, skin: float) -> Contac
         wall_reaction=zeros(walls, wp.vec3),
         elastic_energy=zeros(1, float),
         max_depth=zeros(1, float),
+        pair_depth=zeros(slots, float),
+        reversed_contacts=zeros(4, int),
+        reversed_depth=zeros(1, float),
     )
 
 

@@ -2,16 +2,43 @@
 
 from __future__ import annotations
 
+import os
+import sys
+import tempfile
+
 import warp as wp
 
 from .errors import DeviceError
 
+#: What Warp's native library prints on a machine without a CUDA driver (to the process's stderr,
+#: beside Python's ``sys.stderr``): expected on a CPU-only machine, so ``quiet_warp`` drops it.
+CUDA_DRIVER_NOTICE = "Could not find or load the NVIDIA CUDA driver"
+
 
 def quiet_warp() -> None:
-    """Silence Warp's start-up banner and module-load messages (warnings and errors still show)."""
+    """Silence Warp's start-up banner, its module-load messages and its native library's notice that
+    no CUDA driver was found, and initialise Warp; any other warning or error still shows."""
     if hasattr(wp, "LOG_WARNING"):
         wp.config.log_level = wp.LOG_WARNING
     wp.config.quiet = True  # older Warp releases
+    sys.stderr.flush()
+    try:
+        saved = os.dup(2)
+    except OSError:  # no file descriptor 2 (an embedded interpreter): nothing to filter
+        wp.init()
+        return
+    with tempfile.TemporaryFile() as caught:
+        os.dup2(caught.fileno(), 2)
+        try:
+            wp.init()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        caught.seek(0)
+        text = caught.read().decode(errors="replace")
+    for line in text.splitlines():
+        if CUDA_DRIVER_NOTICE not in line:
+            print(line, file=sys.stderr)
 
 
 def available_devices() -> list[str]:

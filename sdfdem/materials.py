@@ -7,6 +7,11 @@ from dataclasses import dataclass
 
 from .errors import InputError
 
+#: Densities [kg/m^3] and Young's moduli [Pa] a material may have: outside, the float32 contact
+#: arithmetic under- or overflows (and no granular solid lies there).
+DENSITY_RANGE = (1.0, 1e5)
+MODULUS_RANGE = (1e2, 1e13)
+
 
 def _finite(name: str, value) -> float:
     try:
@@ -44,11 +49,13 @@ class Material:
 
     def __post_init__(self):
         rho = _finite("density", self.density)
-        if rho <= 0.0:
-            raise InputError(f"material {self.name!r}: density must be > 0 kg/m^3, got {self.density!r}")
+        if not DENSITY_RANGE[0] <= rho <= DENSITY_RANGE[1]:
+            raise InputError(f"material {self.name!r}: density must lie in [{DENSITY_RANGE[0]:g}, "
+                             f"{DENSITY_RANGE[1]:g}] kg/m^3 (aerogels to the densest metals), got {self.density!r}")
         e = _finite("youngs_modulus", self.youngs_modulus)
-        if e <= 0.0:
-            raise InputError(f"material {self.name!r}: youngs_modulus must be > 0 Pa, got {self.youngs_modulus!r}")
+        if not MODULUS_RANGE[0] <= e <= MODULUS_RANGE[1]:
+            raise InputError(f"material {self.name!r}: youngs_modulus must lie in [{MODULUS_RANGE[0]:g}, "
+                             f"{MODULUS_RANGE[1]:g}] Pa (soft gels to diamond), got {self.youngs_modulus!r}")
         nu = _finite("poisson_ratio", self.poisson_ratio)
         if not -1.0 < nu < 0.5:
             raise InputError(

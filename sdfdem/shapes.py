@@ -29,6 +29,10 @@ from .errors import InputError, MeshError
 DEFAULT_CELLS_ACROSS = 64
 #: SDF grid margin around the mesh's bounding box, in cells (>= 1 keeps trilinear stencils valid).
 SDF_MARGIN_CELLS = 2
+#: Sizes [m] a shape may have: its float32 geometry (nodes, SDF) loses its precision outside.
+LENGTH_RANGE = (1e-6, 1e4)
+#: Most subdivisions of the icosphere-based shapes: level 8 has 655,362 vertices (nodes).
+MAX_SUBDIVISIONS = 8
 #: Fewest SDF cells across the thinnest part of a shape (twice its deepest inner distance).
 MIN_CELLS_ACROSS_THINNEST = 4
 
@@ -109,6 +113,9 @@ class Shape:
             dx: SDF grid spacing [m]; default ``longest bounding-box side / cells_across``.
             cells_across: SDF resolution used when ``dx`` is not given.
         """
+        if not isinstance(mesh, trimesh.Trimesh):
+            raise MeshError(f"shape {name!r}: from_trimesh takes a trimesh.Trimesh, got {type(mesh).__name__}; "
+                            "load a file with Shape.from_file(path)")
         mesh = _checked_mesh(mesh.copy(), name, repair)
         center = np.asarray(mesh.center_mass, dtype=np.float64)
         rotation = _principal_axes(np.asarray(mesh.moment_inertia, dtype=np.float64))
@@ -116,7 +123,12 @@ class Shape:
         body = trimesh.Trimesh(vertices, mesh.faces, process=False)
         inertia = np.asarray(body.moment_inertia, dtype=np.float64)
         extent = float(np.max(vertices.max(0) - vertices.min(0)))
+        if not LENGTH_RANGE[0] <= extent <= LENGTH_RANGE[1]:
+            raise MeshError(f"shape {name!r} is {extent:.3g} m across; sizes in [{LENGTH_RANGE[0]:g}, "
+                            f"{LENGTH_RANGE[1]:g}] m are supported (float32 geometry); give the mesh in metres")
         if dx is None:
+            if isinstance(cells_across, bool) or not isinstance(cells_across, (int, np.integer)):
+                raise InputError(f"shape {name!r}: cells_across must be a whole number, got {cells_across!r}")
             if int(cells_across) < 4:
                 raise InputError(f"shape {name!r}: cells_across must be >= 4, got {cells_across}")
             dx = extent / int(cells_across)
@@ -150,10 +162,16 @@ class Shape:
             **kwargs: passed to :meth:`from_trimesh` (``repair``, ``dx``, ``cells_across``).
         """
         path = os.fspath(path)
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not np.isfinite(scale) or scale <= 0:
+            raise InputError(f"mesh file {path!r}: scale must be a positive finite factor to metres, got {scale!r}")
         if not os.path.isfile(path):
             raise InputError(f"mesh file {path!r} does not exist")
         try:
             loaded = trimesh.load(path, force="mesh", process=True)
+        except ImportError as exc:  # trimesh tried a reader whose optional module is missing
+            raise MeshError(f"mesh file {path!r} could not be read: trimesh's reader for it needs the optional "
+                            f"module {exc.name!r} (pip install {exc.name}); a valid binary STL, OBJ, OFF or PLY "
+                            "needs none") from exc
         except Exception as exc:  # trimesh raises many types for unreadable files
             raise MeshError(f"mesh file {path!r} could not be read by trimesh: {exc}") from exc
         if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
@@ -169,7 +187,7 @@ class Shape:
         Level 2 has 162 vertices and 320 faces (the paper's sphere).
         """
         _positive("icosphere radius", radius)
-        mesh = trimesh.creation.icosphere(subdivisions=int(subdivisions), radius=float(radius))
+        mesh = trimesh.creation.icosphere(subdivisions=_subdivisions(subdivisions), radius=float(radius))
         return cls.from_trimesh(mesh, name=kwargs.pop("name", f"icosphere{subdivisions}"), **kwargs)
 
     @classmethod
@@ -190,7 +208,7 @@ class Shape:
         """Ellipsoid with semi-axes a, b, c along x, y, z: a unit icosphere scaled per axis."""
         for label, value in (("a", a), ("b", b), ("c", c)):
             _positive(f"ellipsoid semi-axis {label}", value)
-        mesh = trimesh.creation.icosphere(subdivisions=int(subdivisions), radius=1.0)
+        mesh = trimesh.creation.icosphere(subdivisions=_subdivisions(subdivisions), radius=1.0)
         mesh.apply_scale([float(a), float(b), float(c)])
         return cls.from_trimesh(mesh, name=kwargs.pop("name", "ellipsoid"), **kwargs)
 
@@ -225,6 +243,21 @@ class Shape:
             np.add.at(out, self.faces[:, k], area / 3.0)
         return out
 
+    @property
+    def node_normals(self) -> np.ndarray:
+        """Outward unit surface normal at each node, body frame, shape (N, 3): the area-weighted normal
+        of the faces around a vertex node, the normal of the nearest face for any other node."""
+        tri = self.vertices[self.faces]
+        weighted = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # face normal x twice its area
+        if self.nodes.shape == self.vertices.shape and np.array_equal(self.nodes, self.vertices):
+            normals = np.zeros_like(self.vertices)
+            for k in range(3):
+                np.add.at(normals, self.faces[:, k], weighted)
+        else:
+            _, _, face = trimesh.proximity.closest_point(self.trimesh, self.nodes)
+            normals = weighted[face]
+        return normals / np.linalg.norm(normals, axis=1, keepdims=True)
+
     def sdf(self, device=None) -> SdfGrid:
         """The shape's SDF grid, built on ``device`` on first use (then cached).
 
@@ -234,17 +267,31 @@ class Shape:
         sign from the generalised winding number, robust for non-convex shapes).
         """
         if self._sdf is None:
-            # an even number of nodes per axis, placed symmetrically about the bounding-box centre:
-            # a mirror-symmetric shape gets a mirror-symmetric grid whose symmetry planes pass
-            # through cell centres, where the trilinear gradient is a central difference (a node
-            # on a grid plane would take a one-sided gradient and tilt the normal at creases)
-            vmin, vmax = self.vertices.min(0), self.vertices.max(0)
-            half_cells = np.ceil(0.5 * (vmax - vmin) / self.dx - 1e-9).astype(np.int64) + SDF_MARGIN_CELLS
-            dims = 2 * half_cells
-            lo = 0.5 * (vmin + vmax) - (half_cells - 0.5) * self.dx
-            values = _build_sdf_grid(self.vertices, self.faces, lo, self.dx, dims, device, self.name)
+            dims, lo = self.sdf_layout()
+            from .devices import resolve_device
+            from .memory import check_fits
+
+            dev = resolve_device(device)
+            cells = int(np.prod(dims))
+            fix = (f"build the shape with a coarser SDF (a larger dx, now {self.dx:.3g} m, or a smaller "
+                   "cells_across)")
+            check_fits(f"the SDF grid of shape {self.name!r} ({dims.tolist()} nodes)", 16 * cells, None, fix)
+            if dev.is_cuda:
+                check_fits(f"the SDF grid of shape {self.name!r} ({dims.tolist()} nodes)", 4 * cells, dev, fix)
+            values = _build_sdf_grid(self.vertices, self.faces, lo, self.dx, dims, dev, self.name)
             self._sdf = SdfGrid(values=values, origin=lo, dx=self.dx)
         return self._sdf
+
+    def sdf_layout(self) -> tuple[np.ndarray, np.ndarray]:
+        """Node counts per axis (int64, shape (3,)) and the first node's position [m] of the SDF grid.
+
+        An even number of nodes per axis, placed symmetrically about the bounding-box centre: a
+        mirror-symmetric shape gets a mirror-symmetric grid whose symmetry planes pass through cell
+        centres, where the trilinear gradient is a central difference (a node on a grid plane would
+        take a one-sided gradient and tilt the normal at creases)."""
+        vmin, vmax = self.vertices.min(0), self.vertices.max(0)
+        half_cells = np.ceil(0.5 * (vmax - vmin) / self.dx - 1e-9).astype(np.int64) + SDF_MARGIN_CELLS
+        return 2 * half_cells, 0.5 * (vmin + vmax) - (half_cells - 0.5) * self.dx
 
     def check_resolution(self, device=None) -> None:
         """Refuse an SDF too coarse to simulate with: fewer than ``MIN_CELLS_ACROSS_THINNEST`` cells
@@ -266,15 +313,30 @@ class Shape:
 
 
 # ---------------------------------------------------------------------- helpers
+def _subdivisions(value) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value <= MAX_SUBDIVISIONS:
+        raise InputError(f"subdivisions must be a whole number in [0, {MAX_SUBDIVISIONS}] (level 8: 655,362 nodes), "
+                         f"got {value!r}")
+    return int(value)
+
+
 def _positive(label: str, value) -> None:
-    if not isinstance(value, (int, float, np.floating, np.integer)) or not np.isfinite(value) or value <= 0:
-        raise InputError(f"{label} must be a positive finite length in metres, got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or \
+            not np.isfinite(value) or not LENGTH_RANGE[0] <= 2 * value <= LENGTH_RANGE[1]:
+        raise InputError(f"{label} must be a length in metres giving a shape {LENGTH_RANGE[0]:g} .. "
+                         f"{LENGTH_RANGE[1]:g} m across (float32 geometry), got {value!r}")
 
 
 def _checked_mesh(mesh: trimesh.Trimesh, name: str, repair: bool) -> trimesh.Trimesh:
     """Validate (or, with ``repair``, fix) a mesh so that it bounds a solid with outward faces."""
     if not np.all(np.isfinite(mesh.vertices)):
         raise MeshError(f"mesh {name!r} has non-finite vertex coordinates; fix the file")
+    if len(mesh.vertices):
+        size = float(np.max(np.ptp(np.asarray(mesh.vertices, dtype=np.float64), axis=0)))
+        if size > LENGTH_RANGE[1] or 0.0 < size < LENGTH_RANGE[0]:
+            raise MeshError(f"mesh {name!r} is {size:.3g} m across; sizes in [{LENGTH_RANGE[0]:g}, "
+                            f"{LENGTH_RANGE[1]:g}] m are supported (float32 geometry); give the mesh in metres "
+                            "(Shape.from_file(..., scale=) converts)")
     mesh.merge_vertices()
     scale = float(np.max(mesh.extents)) if len(mesh.vertices) else 0.0
     if scale <= 0.0:

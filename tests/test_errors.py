@@ -19,10 +19,12 @@ def good_material(**kw):
 @pytest.mark.parametrize(
     "field,value,pattern",
     [
-        ("density", 0.0, "density must be > 0"),
-        ("density", -5.0, "density must be > 0"),
-        ("youngs_modulus", 0.0, "youngs_modulus must be > 0"),
-        ("youngs_modulus", -1e9, "youngs_modulus must be > 0"),
+        ("density", 0.0, r"density must lie in \[1, 100000\] kg/m\^3"),
+        ("density", -5.0, r"density must lie in \[1, 100000\] kg/m\^3"),
+        ("density", 1e9, r"density must lie in \[1, 100000\] kg/m\^3"),
+        ("youngs_modulus", 0.0, r"youngs_modulus must lie in \[100, 1e\+13\] Pa"),
+        ("youngs_modulus", -1e9, r"youngs_modulus must lie in \[100, 1e\+13\] Pa"),
+        ("youngs_modulus", 1e-300, r"youngs_modulus must lie in \[100, 1e\+13\] Pa"),
         ("poisson_ratio", 0.5, r"poisson_ratio must lie in \(-1, 0.5\)"),
         ("poisson_ratio", -1.0, r"poisson_ratio must lie in \(-1, 0.5\)"),
         ("restitution", 0.0, r"restitution must lie in \(0, 1\]"),

@@ -21,8 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sdfdem.app.scene import Scene, SceneOptions, option
-from sdfdem.errors import InputError
+from sdfdem.app.scene import MAX_CELLS_ACROSS, Scene, SceneOptions, option
 from sdfdem.features import ContactModel, ContactReduction, Features, NormalForce, SdfSampler
 from sdfdem.materials import Material, effective_modulus
 from sdfdem.shapes import Shape
@@ -53,12 +52,12 @@ class CollisionOptions(SceneOptions):
     """Options of ``sdfdem run collision`` (SI units)."""
 
     shape: str = option("sphere", "the paper's sphere or icosahedron", choices=sorted(SHAPES))
-    speed: float = option(0.08, "relative approach speed [m/s] (0.08)")
-    gap: float = option(1e-3, "initial surface gap along x [m] (1e-3)")
+    speed: float = option(0.08, "relative approach speed [m/s] (0.08)", low=0.0, low_open=True)
+    gap: float = option(1e-3, "initial surface gap along x [m] (1e-3)", low=0.0)
     orientation: str = option("symmetric", "initial orientations", choices=["symmetric", "tilted", "random"])
-    seed: int = option(0, "seed of --orientation random")
-    dt: float = option(2e-5, "time step [s] (2e-5)")
-    cells_across: int = option(64, "SDF cells across the shape (64)")
+    seed: int = option(0, "seed of --orientation random", low=0)
+    dt: float = option(2e-5, "time step [s] (2e-5)", low=0.0, low_open=True)
+    cells_across: int = option(64, "SDF cells across the shape (64)", low=4, high=MAX_CELLS_ACROSS)
     sampler: str = option("dense", "how the SDF grid is read: dense array, wp.Volume, or 3D texture (see SdfSampler)",
                           choices=[r.value for r in SdfSampler])
     reduction: str = option("average", "combine a pair's contact points by averaging (paper eq. 20) or summing",
@@ -67,18 +66,11 @@ class CollisionOptions(SceneOptions):
                                "eq. 8/10)", choices=[r.value for r in NormalForce])
     contact_model: str = option("node", "'node' (the paper's Hertz per node) or 'area' (Hertz-consistent pressure; "
                                 "needs --reduction sum)", choices=[r.value for r in ContactModel])
-    subdivisions: int | None = option(None, "icosphere level of the sphere (default 2: 162 nodes)", type=int)
-    sample_every: int = option(10, "steps between samples of the time series")
+    subdivisions: int | None = option(None, "icosphere level of the sphere (default 2: 162 nodes; 6: 40,962)", type=int,
+                                      low=0, high=7)
+    sample_every: int = option(10, "steps between samples of the time series", low=1)
     against: str = option("particle", "head-on against an equal particle (default) or one particle against a plane",
                           choices=["particle", "plane"])
-
-    def validate(self):
-        if self.speed <= 0.0 or self.dt <= 0.0:
-            raise InputError(f"--speed and --dt must be positive, got {self.speed} and {self.dt}")
-        if self.gap < 0.0:
-            raise InputError(f"--gap is the initial surface gap and must be >= 0 m, got {self.gap}")
-        if self.sample_every < 1:
-            raise InputError(f"--sample-every must be >= 1 step, got {self.sample_every}")
 
 
 class CollisionScene(Scene):
@@ -86,7 +78,7 @@ class CollisionScene(Scene):
     help = "the paper's head-on collision of two spheres or two icosahedra, no gravity (table 1, fig. 5)"
     Options = CollisionOptions
 
-    def build(self, device, *, deterministic=False):
+    def make_builder(self):
         options = self.options
         spec = SHAPES[options.shape]
         shape = spec["make"](spec["radius"], options.cells_across, options.subdivisions)
@@ -121,14 +113,17 @@ class CollisionScene(Scene):
             track_energy=True,
             track_max_depth=True,
         )
-        sim = b.build(device, dt=options.dt, features=features, deterministic=deterministic)
+        self._shape, self._material = shape, material
+        return b, {"dt": options.dt, "features": features}
+
+    def after_build(self, sim):
+        options, shape, plane = self.options, self._shape, self.options.against == "plane"
         self._radius = shape.bounding_radius
         self._hertz = hertz_prediction(
-            shape.bounding_radius, float(sim.masses()[0]), material, options.speed, plane=plane
+            shape.bounding_radius, float(sim.masses()[0]), self._material, options.speed, plane=plane
         )
         self._series = {"t": [], "translational": [], "rotational": [], "elastic": [], "contacts": [], "force": []}
         self._initial = self._snapshot(sim)
-        return sim
 
     def default_steps(self, sim):
         options = self.options

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sdfdem.app.scene import Scene, SceneOptions, option
+from sdfdem.app.scene import MAX_CELLS_ACROSS, Scene, SceneOptions, option
 from sdfdem.builder import SceneBuilder
 from sdfdem.errors import InputError
 from sdfdem.features import ContactReduction, Features, SdfSampler
@@ -95,31 +95,34 @@ class HopperOptions(SceneOptions):
     """Options of ``sdfdem run hopper`` (lengths in m, times in s)."""
 
     sample: str = option("spheres", "the paper's sample I or II", choices=sorted(SAMPLES))
-    particles: int | None = option(None, "particle count (default: the paper's)", type=int)
-    scale: float = option(1.0, "reduce box width and particle count by this factor (a thinner slice), (0, 1]")
-    seed: int = option(0, "seed of the release positions and orientations")
-    dt: float = option(5e-5, "time step [s] (paper: 5e-5)")
-    duration: float = option(10.0, "simulated time [s] (paper: 10)")
-    box_length: float = option(0.18, "box length [m]")
-    box_width: float = option(0.06, "box width [m]")
-    box_height: float = option(0.35, "for drawing only (open top)")
-    plate_height: float = option(0.15, "height of the plate's top [m]")
-    plate_thickness: float = option(0.005, "plate thickness [m]")
-    opening_length: float = option(0.035, "length of each opening [m]")
-    opening_offset: float = option(0.0, "distance from each end wall to its opening [m] (0: openings at the walls)")
+    particles: int | None = option(None, "particle count (default: the paper's)", type=int, low=1)
+    scale: float = option(1.0, "reduce box width and particle count by this factor (a thinner slice), (0, 1]",
+                          low=0.0, low_open=True, high=1.0)
+    seed: int = option(0, "seed of the release positions and orientations", low=0)
+    dt: float = option(5e-5, "time step [s] (paper: 5e-5)", low=0.0, low_open=True)
+    duration: float = option(10.0, "simulated time [s] (paper: 10)", low=0.0, low_open=True)
+    box_length: float = option(0.18, "box length [m]", low=0.0, low_open=True)
+    box_width: float = option(0.06, "box width [m]", low=0.0, low_open=True)
+    box_height: float = option(0.35, "for drawing only (open top)", low=0.0, low_open=True)
+    plate_height: float = option(0.15, "height of the plate's top [m]", low=0.0, low_open=True)
+    plate_thickness: float = option(0.005, "plate thickness [m]", low=0.0, low_open=True)
+    opening_length: float = option(0.035, "length of each opening [m]", low=0.0, low_open=True)
+    opening_offset: float = option(0.0, "distance from each end wall to its opening [m] (0: openings at the walls)",
+                                   low=0.0)
     middle_axis: float | None = option(
-        None, "ellipsoid middle semi-axis / long semi-axis (default sqrt(AR))", type=float
+        None, "ellipsoid middle semi-axis / long semi-axis (default sqrt(AR))", type=float, low=0.0,
+        low_open=True, high=1.0
     )
-    settle_speed: float = option(0.005, "doors open below this mean speed [m/s]")
-    min_settle_time: float = option(0.5, "doors open no sooner [s]")
-    max_settle_time: float = option(3.0, "doors open at the latest [s]")
-    door_time: float | None = option(None, "open the doors at this time instead [s]", type=float)
+    settle_speed: float = option(0.005, "doors open below this mean speed [m/s]", low=0.0, low_open=True)
+    min_settle_time: float = option(0.5, "doors open no sooner [s]", low=0.0)
+    max_settle_time: float = option(3.0, "doors open at the latest [s]", low=0.0, low_open=True)
+    door_time: float | None = option(None, "open the doors at this time instead [s]", type=float, low=0.0)
     release: str = option(
         "lattice",
         "initial positions: jittered lattice, or random sequential addition (the paper's)",
         choices=["lattice", "random"],
     )
-    cells_across: int = option(48, "SDF cells across a particle (48)")
+    cells_across: int = option(48, "SDF cells across a particle (48)", low=4, high=MAX_CELLS_ACROSS)
     sampler: str = option(
         "dense",
         "how the SDF grid is read: dense array, wp.Volume, or 3D texture (see SdfSampler)",
@@ -132,26 +135,24 @@ class HopperOptions(SceneOptions):
     )
     friction: str = option("regularised", "tangential law: the paper's regularised Coulomb friction (eq. 17) or "
                            "the spring law (static friction, contact history)", choices=["regularised", "spring"])
-    rolling_friction: float = option(0.0, "rolling-resistance coefficient mu_r (EPSD2; needs --friction spring)")
-    friction_speed: float = option(1e-3, "v_eps of eq. 17 [m/s] (regularised law only)")
-    sample_every: float = option(0.01, "time series interval [s]")
+    rolling_friction: float = option(0.0, "rolling-resistance coefficient mu_r (EPSD2; needs --friction spring)",
+                                     low=0.0)
+    friction_speed: float = option(1e-3, "v_eps of eq. 17 [m/s] (regularised law only)", low=0.0, low_open=True)
+    sample_every: float = option(0.01, "time series interval [s]", low=0.0, low_open=True)
 
     def validate(self):
-        if not 0.0 < self.scale <= 1.0:
-            raise InputError(f"--scale must lie in (0, 1], got {self.scale}")
         L, off, o_len = self.box_length, self.opening_offset, self.opening_length
         if off < 0.0 or 2.0 * (off + o_len) >= L:
             raise InputError(
                 f"--opening-offset {off} with --opening-length {o_len} leaves no plate between the openings "
                 f"in a box {L} m long; use 0 <= offset < {L / 2 - o_len:.3f} m"
             )
-        if self.rolling_friction < 0.0 or (self.rolling_friction > 0.0 and self.friction != "spring"):
-            raise InputError(f"--rolling-friction {self.rolling_friction} needs --friction spring and a value >= 0")
-        if self.dt <= 0.0 or self.duration <= 0.0 or self.sample_every <= 0.0:
-            raise InputError(
-                f"--dt, --duration and --sample-every must be positive, got {self.dt}, "
-                f"{self.duration}, {self.sample_every}"
-            )
+        if self.rolling_friction > 0.0 and self.friction != "spring":
+            raise InputError(f"--rolling-friction {self.rolling_friction} needs --friction spring (the regularised "
+                             "law keeps no contact history)")
+        if self.min_settle_time > self.max_settle_time:
+            raise InputError(f"--min-settle-time {self.min_settle_time} s is after --max-settle-time "
+                             f"{self.max_settle_time} s; give min <= max")
 
 
 class HopperScene(Scene):
@@ -160,7 +161,7 @@ class HopperScene(Scene):
     Options = HopperOptions
 
     # ------------------------------------------------------------------ set-up
-    def build(self, device, *, deterministic=False):
+    def make_builder(self):
         options = self.options
         L, H = options.box_length, options.plate_height
         W = options.box_width * options.scale
@@ -191,14 +192,6 @@ class HopperScene(Scene):
         place = _lattice if options.release == "lattice" else _random_release
         positions = place(count, shape.bounding_radius, (L, W), H, rng)
         b.add_particles(shape, material, positions, orientations=random_quaternion(rng, count))
-        sim = b.build(
-            device,
-            dt=options.dt,
-            friction_speed=options.friction_speed,
-            features=Features(reduction=options.reduction, sampler=options.sampler, friction_model=options.friction),
-            deterministic=deterministic,
-        )
-
         self._geometry = {
             "box": [L, W, options.box_height],
             "plate_height": H,
@@ -208,12 +201,15 @@ class HopperScene(Scene):
             "opening_offset": off,
         }
         self._shape = shape
+        features = Features(reduction=options.reduction, sampler=options.sampler, friction_model=options.friction)
+        return b, {"dt": options.dt, "friction_speed": options.friction_speed, "features": features}
+
+    def after_build(self, sim):
         self._door_time = None
         self._series = {"t": [], "kinetic": [], "retained": [], "mean_speed": [], "outside_box": []}
         self._snapshots = {}
         self._snapshot_times = []
         self._take_snapshot(sim, "start")
-        return sim
 
     def default_steps(self, sim):
         return int(math.ceil(self.options.duration / self.options.dt - 1e-9))

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import math
+import re
 import sys
 
 from ..errors import SdfdemError
@@ -13,32 +15,91 @@ RUN_OPTIONS = ("device", "steps", "time", "json", "png", "quiet", "usd", "usd_ev
                "checkpoint", "checkpoint_every", "checkpoint_interval", "resume", "deterministic")
 
 
-def _run_parser(scene) -> argparse.ArgumentParser:
+def _count(flag: str):
+    """An argparse type: an integer >= 1 (argparse names ``flag`` in the refusal)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"takes a whole number >= 1, got {text!r}") from None
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+        return value
+
+    return parse
+
+
+def _positive(flag: str, unit: str):
+    """An argparse type: a finite number > 0 (argparse names ``flag`` in the refusal)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"takes a number of {unit}, got {text!r}") from None
+        if not math.isfinite(value) or value <= 0.0:
+            raise argparse.ArgumentTypeError(f"must be a finite number of {unit} > 0, got {text}")
+        return value
+
+    return parse
+
+
+#: A negative number as a user types it (-1, -2e-5, -.5, -inf, -nan): argparse reads "-2e-5" as an option.
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$", re.IGNORECASE)
+
+
+def _join_negative_values(argv: list[str], valued: set[str]) -> list[str]:
+    """``--dt -2e-5`` as ``--dt=-2e-5`` for every flag that takes a value, so argparse does not take
+    the number for an option (it then reaches the option's own check, which names it)."""
+    out: list[str] = []
+    for token in argv:
+        if out and out[-1] in valued and _NEGATIVE_NUMBER.match(token):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
+
+
+#: Flags of ``sdfdem run`` (beside the scene's) that take a value.
+_RUN_VALUED = {"--device", "--steps", "--time", "--json", "--png", "--usd", "--usd-every", "--usd-interval",
+               "--checkpoint", "--checkpoint-every", "--checkpoint-interval", "--resume"}
+
+
+def _run_parser(scene) -> tuple[argparse.ArgumentParser, set[str]]:
     parser = argparse.ArgumentParser(prog=f"sdfdem run {scene.name}", description=scene.help)
     common = parser.add_argument_group("run")
     common.add_argument("--device", default=None, help="cpu, cuda, cuda:N (default: the first GPU if any, else cpu)")
     length = common.add_mutually_exclusive_group()
-    length.add_argument("--steps", type=int, default=None, help="number of time steps")
-    length.add_argument("--time", type=float, default=None, help="simulated time [s]")
+    length.add_argument("--steps", type=_count("--steps"), default=None,
+                        help="number of time steps (with --resume: the run's new total length)")
+    length.add_argument("--time", type=_positive("--time", "seconds"), default=None,
+                        help="simulated time [s] (with --resume: the run's new end time)")
     common.add_argument("--json", default=None, metavar="PATH", help="write the run's metrics as JSON")
     common.add_argument("--png", default=None, metavar="PATH", help="write the scene's picture(s)")
     common.add_argument("--quiet", action="store_true", help="no progress bar, no Warp messages")
     common.add_argument("--usd", default=None, metavar="PATH", help="stream the run to a USD stage (.usda/.usd)")
     usd_every = common.add_mutually_exclusive_group()
-    usd_every.add_argument("--usd-every", type=int, default=None, metavar="N", help="a USD frame every N steps")
-    usd_every.add_argument("--usd-interval", type=float, default=None, metavar="T",
+    usd_every.add_argument("--usd-every", type=_count("--usd-every"), default=None, metavar="N",
+                           help="a USD frame every N steps")
+    usd_every.add_argument("--usd-interval", type=_positive("--usd-interval", "seconds"), default=None, metavar="T",
                            help="a USD frame every T simulated seconds (default: the scene's sample interval)")
     common.add_argument("--usd-velocities", action="store_true", help="also write velocities to USD")
     common.add_argument("--checkpoint", default=None, metavar="PATH", help="write checkpoints to PATH (.npz)")
-    common.add_argument("--checkpoint-every", type=int, default=None, metavar="N", help="a checkpoint every N steps")
-    common.add_argument("--checkpoint-interval", type=float, default=None, metavar="S",
+    common.add_argument("--checkpoint-every", type=_count("--checkpoint-every"), default=None, metavar="N",
+                        help="a checkpoint every N steps")
+    common.add_argument("--checkpoint-interval", type=_positive("--checkpoint-interval", "seconds"), default=None,
+                        metavar="S",
                         help="a checkpoint every S seconds of wall time")
     common.add_argument("--resume", default=None, metavar="CHECKPOINT",
-                        help="continue the run saved in CHECKPOINT (its scene options, length and USD stage)")
+                        help="continue the run saved in CHECKPOINT (its scene options, length and USD stage); "
+                             "a finished run is extended only by --steps/--time beyond its end")
     common.add_argument("--deterministic", action="store_true",
                         help="bit-identical CUDA runs (Warp deterministic atomics; the CPU always is)")
-    add_option_arguments(parser.add_argument_group(f"scene {scene.name}"), scene.Options)
-    return parser
+    common.add_argument("--dry-run", action="store_true",
+                        help="describe the scene and its memory estimate, check it fits the device, run nothing")
+    valued = add_option_arguments(parser.add_argument_group(f"scene {scene.name}"), scene.Options)
+    return parser, valued | _RUN_VALUED
 
 
 def _analysis_line(metrics: dict) -> str:
@@ -69,6 +130,18 @@ def _read_run(json_path: str) -> dict:
     return metrics
 
 
+def _warp_version() -> str:
+    import warp
+
+    return warp.__version__
+
+
+def _reanalysed_path(json_path: str) -> str:
+    """Where ``sdfdem analyse RUN.json`` writes by default: RUN.reanalysed.json beside it."""
+    stem = json_path[:-5] if json_path.endswith(".json") else json_path
+    return stem + ".reanalysed.json"
+
+
 def main(argv: list[str] | None = None) -> int:
     from ..scenes import get_scene, names
 
@@ -77,7 +150,10 @@ def main(argv: list[str] | None = None) -> int:
         from ..devices import quiet_warp
 
         quiet_warp()  # before Warp initialises
+    from .. import __version__
+
     top = argparse.ArgumentParser(prog="sdfdem", description="SDF-based DEM of irregular particles on Warp")
+    top.add_argument("--version", action="version", version=f"sdfdem {__version__} (Warp {_warp_version()})")
     sub = top.add_subparsers(dest="command", required=True)
     sub.add_parser("run", help="run a scene", add_help=False).add_argument("scene", choices=names())
     sub.add_parser("list", help="list the scenes")
@@ -87,7 +163,11 @@ def main(argv: list[str] | None = None) -> int:
     redo = sub.add_parser("analyse", help="redo a finished run's analysis from its JSON and arrays file "
                                           "(after the analysis changed)")
     redo.add_argument("json_path")
-    redo.add_argument("--out", default=None, help="write here instead of rewriting json_path")
+    where = redo.add_mutually_exclusive_group()
+    where.add_argument("--out", default=None, metavar="PATH",
+                       help="write the new metrics here ('-': to stdout, without arrays); default: "
+                            "RUN.reanalysed.json beside RUN.json")
+    where.add_argument("--in-place", action="store_true", help="rewrite json_path (and its arrays file)")
     info = sub.add_parser("usd-info", help="print what a USD stage written by sdfdem holds")
     info.add_argument("usd_path")
     if argv[:1] == ["run"] and (len(argv) < 2 or argv[1].startswith("-")):
@@ -117,17 +197,29 @@ def main(argv: list[str] | None = None) -> int:
             out = get_scene(metrics["scene"]).reanalyse(metrics)
 
             out["reanalysed_by"] = f"sdfdem {__version__}"
-            write_json(args.out or args.json_path, out)
-            print(f"wrote {args.out or args.json_path}")
+            if args.out == "-":
+                import json
+
+                from ..io.metrics import jsonable
+
+                print(json.dumps(jsonable({k: v for k, v in out.items() if k != "_arrays"}), indent=1))
+                return 0
+            path = args.json_path if args.in_place else args.out or _reanalysed_path(args.json_path)
+            write_json(path, out)
+            print(f"wrote {path}")
             print(_analysis_line(out))
             return 0
         scene = get_scene(args.scene)
-        parsed = _run_parser(scene).parse_args(argv[2:])
-        from .runner import run_scene
+        parser, valued = _run_parser(scene)
+        parsed = parser.parse_args(_join_negative_values(argv[2:], valued))
+        from .runner import describe_scene, run_scene
 
         run_opts = {k: getattr(parsed, k) for k in RUN_OPTIONS}
         # the scene's options, built once from the arguments (none with --resume: the checkpoint's)
         options = None if run_opts["resume"] else options_from_namespace(scene.Options, parsed)
+        if parsed.dry_run:
+            print(describe_scene(scene, options, device=run_opts["device"], resume=run_opts["resume"]))
+            return 0
         metrics = run_scene(scene, options, device=run_opts["device"], steps=run_opts["steps"],
                             sim_time=run_opts["time"], json_path=run_opts["json"], png_path=run_opts["png"],
                             progress=False if run_opts["quiet"] else None, usd_path=run_opts["usd"],
@@ -136,6 +228,9 @@ def main(argv: list[str] | None = None) -> int:
                             checkpoint_every_steps=run_opts["checkpoint_every"],
                             checkpoint_every_seconds=run_opts["checkpoint_interval"], resume=run_opts["resume"],
                             deterministic=run_opts["deterministic"])
+        if metrics.get("nothing_to_do"):
+            print(f"sdfdem: nothing to do: {metrics['nothing_to_do']}")
+            return 0
         print(_summary_line(metrics))
         return 0
     except SdfdemError as exc:

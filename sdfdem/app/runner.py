@@ -8,6 +8,8 @@ events. On errors and Ctrl-C the USD stage is closed (it keeps every frame recor
 from __future__ import annotations
 
 import math
+import os
+import shutil
 import sys
 import time
 import warnings
@@ -32,6 +34,34 @@ def _progress_bar(total_steps: int, initial: int, enabled: bool):
                 bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} steps [{elapsed}<{remaining}, {rate_fmt}] {postfix}")
 
 
+def _resumed_length(steps, sim_time, dt: float) -> int | None:
+    """The new total length in steps a resumed run was given (None: none given)."""
+    if steps is not None and sim_time is not None:
+        raise InputError("give either steps or time, not both")
+    if sim_time is not None:
+        if not math.isfinite(sim_time) or sim_time <= 0.0:
+            raise InputError(f"time must be a positive number of seconds, got {sim_time!r}")
+        return int(math.ceil(sim_time / dt - 1e-9))
+    if steps is not None:
+        if int(steps) < 1:
+            raise InputError(f"steps must be >= 1, got {steps!r}")
+        return int(steps)
+    return None
+
+
+def _keep_resumed_from(path: str, step: int) -> str:
+    """Keep the checkpoint a run resumes from as ``<stem>.step<N>.npz`` (a hard link where the file
+    system allows, else a copy) before the resumed run writes to ``path``."""
+    stem = path[:-4] if path.endswith(".npz") else path
+    kept = f"{stem}.step{step}.npz"
+    if not os.path.exists(kept):
+        try:
+            os.link(path, kept)
+        except OSError:
+            shutil.copy2(path, kept)
+    return kept
+
+
 def run_scene(scene: type[Scene], options=None, *, device=None, steps: int | None = None,
               sim_time: float | None = None, json_path: str | None = None, png_path: str | None = None,
               progress: bool | None = None, usd_path: str | None = None, usd_every_steps: int | None = None,
@@ -53,8 +83,14 @@ def run_scene(scene: type[Scene], options=None, *, device=None, steps: int | Non
             ``usd_every_steps`` steps or ``usd_every_time`` seconds (default: the scene's sample
             interval); ``usd_velocities`` adds velocities and angular velocities.
         checkpoint_path: write checkpoints here, every ``checkpoint_every_steps`` steps and/or
-            every ``checkpoint_every_seconds`` of wall time (and at the end of the run).
+            every ``checkpoint_every_seconds`` of wall time (and at the end of the run). Each write
+            keeps the checkpoint it replaces as ``<path>.prev``.
         resume: continue the run saved in this checkpoint (its options, run length and USD stage).
+            ``steps`` / ``sim_time`` then give the run's new total length: a finished run is
+            extended only by a length beyond its end; otherwise nothing runs and the returned dict
+            holds ``nothing_to_do`` (the reason). A resumed run writes its checkpoints to the same
+            path unless ``checkpoint_path`` says otherwise; the checkpoint it resumed from is first
+            kept as ``<stem>.step<N>.npz`` beside it, so it is never lost.
         deterministic: Warp's deterministic atomics for this run's kernels (bit-identical CUDA runs;
             the CPU always is).
     """
@@ -67,11 +103,27 @@ def run_scene(scene: type[Scene], options=None, *, device=None, steps: int | Non
         if meta.get("scene") != scene.name:
             raise CheckpointError(f"checkpoint {resume!r} is of scene {meta.get('scene')!r}, not {scene.name!r}")
         options = option_defaults(scene, **meta["options"])  # options added since the checkpoint: defaults
-        steps, stop_early = int(meta["total_steps"]), bool(meta["stop_early"])
+        at, dt = int(meta["step_count"]), float(meta["dt"])
+        asked = _resumed_length(steps, sim_time, dt)
+        finished = bool(meta.get("finished", at >= int(meta["total_steps"])))
+        if asked is not None and asked <= at:
+            return {"nothing_to_do": f"the run in {resume!r} is at step {at} (t = {at * dt:.6g} s); "
+                                     f"a length of {asked} steps does not extend it", "scene": scene.name,
+                    "step_count": at}
+        if asked is None and finished:
+            return {"nothing_to_do": f"the run in {resume!r} finished at step {at} (t = {at * dt:.6g} s); to extend "
+                                     f"it give --steps N > {at} or --time T > {at * dt:.6g}", "scene": scene.name,
+                    "step_count": at}
+        if asked is None:
+            steps, stop_early = int(meta["total_steps"]), bool(meta["stop_early"])
+        else:  # an explicit new end: run to it, whatever the scene's own stop condition says
+            steps, stop_early = asked, False
         if usd_path is None and meta.get("usd"):
             usd_path = meta["usd"]["path"]
         if checkpoint_path is None:
             checkpoint_path = resume
+        if os.path.abspath(checkpoint_path) == os.path.abspath(resume):
+            _keep_resumed_from(resume, at)
         checkpoint_every_steps = checkpoint_every_steps or meta.get("checkpoint_every_steps")
     if options is None:
         raise InputError("run_scene needs the scene's options (or resume=CHECKPOINT)")
@@ -116,6 +168,7 @@ def run_scene(scene: type[Scene], options=None, *, device=None, steps: int | Non
                                    velocities=usd_velocities)
 
     written = {"step": None}
+    finished_run = {"done": False}
 
     def write_checkpoint():
         if written["step"] == sim.step_count:
@@ -124,7 +177,7 @@ def run_scene(scene: type[Scene], options=None, *, device=None, steps: int | Non
             recorder.flush()  # the output cursor then sits on a chunk boundary
         scene_state, scene_arrays = run.state_dict()
         meta = {"scene": scene.name, "options": options.as_dict(), "total_steps": steps, "stop_early": stop_early,
-                "deterministic": bool(deterministic),
+                "finished": finished_run["done"], "deterministic": bool(deterministic),
                 "scene_state": scene_state, "checkpoint_every_steps": checkpoint_every_steps,
                 "usd": recorder.state_dict() if recorder is not None else None}
         save_checkpoint(checkpoint_path, sim, meta=meta, arrays=scene_arrays)
@@ -162,6 +215,7 @@ def run_scene(scene: type[Scene], options=None, *, device=None, steps: int | Non
                     bar.update(done - bar.n)
                     bar.set_postfix_str(f"t={sim.time:.4g} s")
                 stop = stop_early and run.finished(sim)
+            finished_run["done"] = stop or done >= steps  # recorded in the checkpoint written now
             if checkpoint_path:
                 due = checkpoint_every_steps and done % checkpoint_every_steps == 0
                 waited = time.perf_counter() - last_checkpoint_wall
@@ -219,4 +273,42 @@ def run_scene(scene: type[Scene], options=None, *, device=None, steps: int | Non
     return metrics
 
 
-__all__ = ["run_scene"]
+def describe_scene(scene: type[Scene], options=None, *, device=None, resume: str | None = None) -> str:
+    """What ``sdfdem run SCENE --dry-run`` prints: the scene's particles, shapes, walls, time step
+    guidance and memory estimate, and whether it fits the device. Nothing is allocated on it."""
+    from ..memory import USABLE_FRACTION, available_bytes
+
+    dev = resolve_device(device)
+    if resume:
+        meta = read_checkpoint(resume)["meta"]
+        options = option_defaults(scene, **meta["options"])
+    if options is None:
+        raise InputError("describe_scene needs the scene's options (or resume=CHECKPOINT)")
+    builder, kwargs = scene(options).make_builder()
+    estimate = builder.memory_estimate(features=kwargs.get("features"),
+                                       neighbors_per_particle=kwargs.get("neighbors_per_particle"))
+    free, source = available_bytes(dev)
+    report = builder.suggest_time_step(kwargs.get("impact_speed"))
+    dt = kwargs.get("dt")
+    lines = [f"scene {scene.name} on {dev.alias}: {builder.particle_count} particles, {len(builder.walls)} walls"]
+    for shape in builder.shapes:
+        dims = shape.sdf_layout()[0]
+        lines.append(f"  shape {shape.name!r}: {shape.node_count} nodes, SDF grid {'x'.join(map(str, dims))} "
+                     f"(dx = {shape.dx:.3g} m), bounding radius {shape.bounding_radius:.4g} m")
+    if dt is not None:
+        verdict = "within" if dt <= report.suggested * (1 + 1e-9) else "ABOVE"
+        lines.append(f"  time step {dt:.3g} s: {verdict} the guidance dt <= {report.suggested:.3g} s "
+                     f"(Rayleigh {report.rayleigh:.3g} s, Hertz contact {report.contact_time:.3g} s at "
+                     f"{report.impact_speed:.3g} m/s)")
+    lines.append("memory estimate:")
+    lines.append(str(estimate))
+    if free is None:
+        lines.append("free memory: unknown (no check made)")
+    else:
+        fits = estimate.total <= USABLE_FRACTION * free
+        lines.append(f"free memory: {free / 2**30:.3g} GiB {source}: "
+                     + ("fits" if fits else f"does NOT fit ({USABLE_FRACTION:.0%} of the free memory is usable)"))
+    return "\n".join(lines)
+
+
+__all__ = ["describe_scene", "run_scene"]

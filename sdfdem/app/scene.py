@@ -10,16 +10,35 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import typing
 from typing import ClassVar
 
 from ..errors import InputError
 
+#: Largest SDF resolution the scenes accept (``--cells-across``): a 512^3 float32 grid is 0.5 GiB per shape.
+MAX_CELLS_ACROSS = 512
 
-def option(default, help: str = "", *, choices=None, type=None):
+
+def option(default, help: str = "", *, choices=None, type=None, low=None, high=None, low_open: bool = False):
     """A field of a scene's options dataclass: its default, its ``--help`` text, the values it
-    allows (``choices``) and, where the default does not show it (None), its ``type``."""
-    return dataclasses.field(default=default, metadata={"help": help, "choices": choices, "type": type})
+    allows (``choices``, or a number range ``low`` .. ``high``, ``low`` excluded with ``low_open``) and,
+    where the default does not show it (None), its ``type``. Float options must be finite."""
+    return dataclasses.field(default=default, metadata={"help": help, "choices": choices, "type": type, "low": low,
+                                                        "high": high, "low_open": low_open})
+
+
+def option_flag(name: str) -> str:
+    """How an option is named in messages: its Python name and its command-line flag."""
+    return f"{name} (--{name.replace('_', '-')})"
+
+
+def _range_text(low, high, low_open: bool) -> str:
+    if high is None:
+        return f"{'>' if low_open else '>='} {low:g}"
+    if low is None:
+        return f"<= {high:g}"
+    return f"in {'(' if low_open else '['}{low:g}, {high:g}]"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,13 +57,21 @@ class SceneOptions:
             if kind is float and isinstance(value, int) and not isinstance(value, bool):
                 object.__setattr__(self, f.name, float(value))
                 value = float(value)
+            flag = option_flag(f.name)
             if kind in (int, float) and (isinstance(value, bool) or not isinstance(value, kind)):
-                raise InputError(f"option {f.name} must be a {kind.__name__}, got {value!r}")
+                raise InputError(f"option {flag} must be a {kind.__name__}, got {value!r}")
             if kind is bool and not isinstance(value, bool):
-                raise InputError(f"option {f.name} must be True or False, got {value!r}")
+                raise InputError(f"option {flag} must be True or False, got {value!r}")
+            if kind is float and not math.isfinite(value):
+                raise InputError(f"option {flag} must be a finite number, got {value!r}")
+            low, high, low_open = (f.metadata.get(k) for k in ("low", "high", "low_open"))
+            if kind in (int, float) and (low is not None or high is not None):
+                below = low is not None and (value <= low if low_open else value < low)
+                if below or (high is not None and value > high):
+                    raise InputError(f"option {flag} must be {_range_text(low, high, low_open)}, got {value!r}")
             choices = f.metadata.get("choices")
             if choices is not None and value not in choices:
-                raise InputError(f"option {f.name} must be one of {list(choices)}, got {value!r}")
+                raise InputError(f"option {flag} must be one of {list(choices)}, got {value!r}")
         self.validate()
 
     def validate(self) -> None:
@@ -54,9 +81,11 @@ class SceneOptions:
         return dataclasses.asdict(self)
 
 
-def add_option_arguments(parser: argparse.ArgumentParser, options_cls: type) -> None:
-    """One ``--name`` per field of ``options_cls`` (underscores as dashes), defaults from the class."""
+def add_option_arguments(parser: argparse.ArgumentParser, options_cls: type) -> set[str]:
+    """One ``--name`` per field of ``options_cls`` (underscores as dashes), defaults from the class.
+    Returns the flags that take a value."""
     hints = typing.get_type_hints(options_cls)
+    valued = set()
     for f in dataclasses.fields(options_cls):
         flag = "--" + f.name.replace("_", "-")
         kind = f.metadata.get("type") or (type(f.default) if f.default is not None else hints.get(f.name))
@@ -67,6 +96,8 @@ def add_option_arguments(parser: argparse.ArgumentParser, options_cls: type) -> 
         else:
             parser.add_argument(flag, dest=f.name, type=kind, default=f.default, choices=f.metadata.get("choices"),
                                 help=help_text)
+            valued.add(flag)
+    return valued
 
 
 def options_from_namespace(options_cls: type, namespace: argparse.Namespace):
@@ -87,9 +118,20 @@ class Scene:
             raise InputError(f"scene {self.name!r} takes a {self.Options.__name__}, got {type(options).__name__}")
         self.options = options
 
+    def make_builder(self):
+        """The scene as a :class:`~sdfdem.SceneBuilder` and the keyword arguments of its
+        :meth:`~sdfdem.SceneBuilder.build` (``dt``, ``features``, ...); nothing is allocated yet."""
+        raise NotImplementedError(f"scene {self.name!r} must implement make_builder()")
+
+    def after_build(self, sim) -> None:
+        """Set up the run's own record once the Simulator exists (initial snapshots and the like)."""
+
     def build(self, device, *, deterministic: bool = False):
         """Return the Simulator of this scene on ``device``."""
-        raise NotImplementedError(f"scene {self.name!r} must implement build()")
+        builder, kwargs = self.make_builder()
+        sim = builder.build(device, deterministic=deterministic, **kwargs)
+        self.after_build(sim)
+        return sim
 
     def default_steps(self, sim) -> int:
         """Steps run when neither --steps nor --time is given."""

@@ -108,10 +108,16 @@ def read_checkpoint(path: str) -> dict:
     try:
         with open(path, "rb") as f:
             blob = f.read()
+    except OSError as exc:
+        raise CheckpointError(f"checkpoint {path!r} cannot be read ({exc.strerror}){hint}") from None
+    if not blob.startswith(b"PK"):  # every .npz is a zip archive
+        raise CheckpointError(f"{path!r} is not an sdfdem checkpoint (not a NumPy .npz archive); give the .npz "
+                              f"that sdfdem run --checkpoint wrote{hint}")
+    try:
         with np.load(io.BytesIO(blob), allow_pickle=False) as data:
             entries = {k: data[k] for k in data.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise CheckpointError(f"checkpoint {path!r} is unreadable or truncated ({exc}){hint}") from exc
+        raise CheckpointError(f"checkpoint {path!r} is unreadable or truncated ({exc}){hint}") from None
     for key in ("meta", "signature", "payload_sha256"):
         if key not in entries:
             raise CheckpointError(f"checkpoint {path!r} lacks its {key!r} entry: not an sdfdem checkpoint{hint}")

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import zipfile
 
 import numpy as np
 
@@ -33,13 +34,14 @@ def _cpu_name() -> str:
     return platform.processor() or platform.machine()
 
 
-def _jsonable(value):
+def jsonable(value):
+    """``value`` with NumPy arrays and scalars as JSON types (non-finite floats as null)."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
+        return jsonable(value.tolist())
     if isinstance(value, (np.floating, float)):
         return float(value) if math.isfinite(value) else None
     if isinstance(value, np.integer):
@@ -62,16 +64,34 @@ def write_json(path: str, metrics: dict) -> None:
         body["arrays_file"] = os.path.basename(npz)
     tmp = path + ".tmp"
     with open(tmp, "w") as f:
-        json.dump(_jsonable(body), f, indent=1)
+        json.dump(jsonable(body), f, indent=1)
     os.replace(tmp, path)
 
 
 def read_json(path: str) -> dict:
-    """Metrics written by :func:`write_json`, with their ``_arrays`` when the ``.npz`` is there."""
-    with open(path) as f:
-        metrics = json.load(f)
-    npz = os.path.join(os.path.dirname(os.path.abspath(path)), metrics.get("arrays_file") or "")
-    if metrics.get("arrays_file") and os.path.isfile(npz):
-        with np.load(npz) as data:
-            metrics["_arrays"] = {k: data[k] for k in data.files}
+    """Metrics written by :func:`write_json`, with their ``_arrays`` when the ``.npz`` is there.
+
+    Raises:
+        InputError: the file is missing, not JSON, not a JSON object, or its arrays file is broken.
+    """
+    from ..errors import InputError
+
+    try:
+        with open(path) as f:
+            metrics = json.load(f)
+    except FileNotFoundError:
+        raise InputError(f"{path!r} does not exist") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path!r} is not a JSON file written by sdfdem ({type(exc).__name__})") from None
+    if not isinstance(metrics, dict):
+        raise InputError(f"{path!r} holds a JSON {type(metrics).__name__}, not the metrics of an sdfdem run")
+    name = metrics.get("arrays_file")
+    npz = os.path.join(os.path.dirname(os.path.abspath(path)), name if isinstance(name, str) else "")
+    if name and os.path.isfile(npz):
+        try:
+            with np.load(npz, allow_pickle=False) as data:
+                metrics["_arrays"] = {k: data[k] for k in data.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise InputError(f"the arrays file {npz!r} of {path!r} is unreadable ({type(exc).__name__}); "
+                             "rerun the scene to write it again") from None
     return metrics
