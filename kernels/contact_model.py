@@ -175,6 +175,56 @@ ROLLING_DAMPING_RATIO = 0.3
 #: pushed tangentially, as on the side face of a box pressed into a floor, is not).
 REVERSED_COSINE = 0.1
 
+_STIFFNESS_CACHE = {}
+
+
+def make_contact_stiffness(area: bool):
+    """``@wp.func (depth, elastic_scale, area_weight, e_star, r_star) -> float``: d F_el / d d of one
+    contact point [N/m] (the pair dashpot sums them into the pair's stiffness)."""
+    if area in _STIFFNESS_CACHE:
+        return _STIFFNESS_CACHE[area]
+
+    @wp.func
+    def contact_stiffness(depth: float, elastic_scale: float, area_weight: float, e_star: float,
+                          r_star: float) -> float:
+        if wp.static(area):
+            return elastic_scale * area_weight * e_star / (2.0 * wp.pi * wp.sqrt(r_star * depth))
+        return elastic_scale * 2.0 * e_star * wp.sqrt(r_star * depth)
+
+    _STIFFNESS_CACHE[area] = contact_stiffness
+    return contact_stiffness
+
+
+@wp.func
+def pair_dashpot(zeta_table: wp.array(dtype=float), table_start: int, exponent_count: int, exponent_first: float,
+                 exponent_step: float, f_el: float, k_el: float, depth: float, average: int, m_star: float) -> float:
+    """The pair dashpot's coefficient [N s/m], ``2 zeta(n) sqrt(m* k)``.
+
+    The pair's force exponent n = k d / F (1.5 under averaging, whose mean of Hertz points grows as
+    d^(3/2) on flat and curved surfaces alike), clamped to the table; its stiffness k = n F / d
+    (``f_el``, ``k_el``: the pair's elastic force and summed point stiffness as the reduction applies
+    them; ``depth``: its deepest point's)."""
+    if f_el <= 0.0 or depth <= 0.0:
+        return 0.0
+    n = 1.5
+    if average == 0:
+        n = wp.clamp(k_el * depth / f_el, exponent_first, exponent_first + exponent_step * float(exponent_count - 1))
+    u = (n - exponent_first) / exponent_step
+    k = wp.min(int(u), exponent_count - 2)
+    w = u - float(k)
+    zeta = (1.0 - w) * zeta_table[table_start + k] + w * zeta_table[table_start + k + 1]
+    return 2.0 * zeta * wp.sqrt(m_star * n * f_el / depth)
+
+
+@wp.func
+def no_pull_factor(f_d_normal: float, f_normal: float) -> float:
+    """Factor (<= 1) that keeps a dashpot force of normal component ``f_d_normal`` from making the
+    total normal force ``f_normal + f_d_normal`` negative."""
+    if f_d_normal < -f_normal and f_d_normal < 0.0:
+        return wp.max(f_normal, 0.0) / (-f_d_normal)
+    return 1.0
+
+
 _PAIR_LAW_CACHE = {}
 
 

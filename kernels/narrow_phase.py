@@ -20,7 +20,13 @@ import functools
 
 import warp as wp
 
-from .contact_model import REVERSED_COSINE, make_contact_elastic, make_contact_energy, make_contact_force
+from .contact_model import (
+    REVERSED_COSINE,
+    make_contact_elastic,
+    make_contact_energy,
+    make_contact_force,
+    make_contact_stiffness,
+)
 from .pipeline import module_options
 from .sdf import SdfSample, sdf_sample, sdf_sample_texture, sdf_sample_volume
 
@@ -52,9 +58,13 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
     potential_normal = f.normal_force.value == "potential"
     area = f.contact_model.value == "area"
     spring = f.spring  # the tangential law acts per pair (pair_reduce): the nodes give the normal force
-    contact_force = make_contact_force(f.damping, f.friction and not spring, area, no_tension=spring)
+    sums = f.pair_sums  # the pair's elastic force, normal, contact point and stiffness, for the pair laws
+    pair_damping = f.pair_damping
+    contact_force = make_contact_force(f.damping and not f.pair_damping, f.friction and not spring, area,
+                                       no_tension=spring)
     contact_energy = make_contact_energy(area)
     contact_elastic = make_contact_elastic(area)
+    contact_stiffness = make_contact_stiffness(area)
     chunk = int(nodes_per_item)
 
     @wp.kernel(enable_backward=False, module="unique", module_options=module_options(deterministic))
@@ -102,6 +112,10 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
         pair_elastic_out: wp.array(dtype=float),
         pair_point_out: wp.array(dtype=wp.vec3),
         pair_r2_out: wp.array(dtype=float),
+        pair_stiffness_out: wp.array(dtype=float),
+        pair_damp_force_out: wp.array(dtype=wp.vec3),
+        pair_damp_torque_i_out: wp.array(dtype=wp.vec3),
+        pair_damp_torque_j_out: wp.array(dtype=wp.vec3),
         pair_depth_out: wp.array(dtype=float),
         max_depth_out: wp.array(dtype=float),
         reversed_out: wp.array(dtype=int),
@@ -150,6 +164,10 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
             wn_sum = wp.vec3(0.0)
             wx_sum = wp.vec3(0.0)
             wr2_sum = float(0.0)
+            k_sum = float(0.0)
+            g_sum = wp.vec3(0.0)
+            g_t_a = wp.vec3(0.0)
+            g_t_b = wp.vec3(0.0)
             reversed_count = int(0)
             reversed_deepest = float(0.0)
             for node in range(first_node, last_node):
@@ -215,7 +233,15 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                     t_b_sum = t_b_sum + wp.cross(arm_b, force_b)
                 if wp.static(track_energy):
                     e_sum = e_sum + contact_energy(depth, e_star, r_star, area_weight)
-                if wp.static(spring):
+                if wp.static(sums):
+                    k_node = contact_stiffness(depth, elastic_scale, area_weight, e_star, r_star)
+                    k_sum = k_sum + k_node
+                    if wp.static(pair_damping):  # the pair dashpot spread over the points by their stiffness
+                        g = (k_node * wp.dot(v_rel, normal)) * normal
+                        g_sum = g_sum + g
+                        if wp.static(rotation):
+                            g_t_a = g_t_a + wp.cross(arm_a, -g)
+                            g_t_b = g_t_b + wp.cross(arm_b, g)
                     w = contact_elastic(depth, elastic_scale, area_weight, e_star, r_star)
                     w_sum = w_sum + w
                     wn_sum = wn_sum + w * normal
@@ -231,7 +257,19 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                 wp.atomic_max(reversed_depth_out, 0, reversed_deepest)
             if wp.static(track_depth):
                 wp.atomic_max(max_depth_out, 0, depth_max)
-            if wp.static(spring):  # normal towards j, contact point relative to i
+            if wp.static(pair_damping):  # as the forces: on j, about i's and j's centres
+                if a == i:
+                    wp.atomic_add(pair_damp_force_out, p, g_sum)
+                    if wp.static(rotation):
+                        wp.atomic_add(pair_damp_torque_i_out, p, g_t_a)
+                        wp.atomic_add(pair_damp_torque_j_out, p, g_t_b)
+                else:
+                    wp.atomic_sub(pair_damp_force_out, p, g_sum)
+                    if wp.static(rotation):
+                        wp.atomic_add(pair_damp_torque_i_out, p, g_t_b)
+                        wp.atomic_add(pair_damp_torque_j_out, p, g_t_a)
+            if wp.static(sums):  # normal towards j, contact point relative to i
+                wp.atomic_add(pair_stiffness_out, p, k_sum)
                 if a == i:
                     wp.atomic_add(pair_normal_out, p, wn_sum)
                     wp.atomic_add(pair_point_out, p, wx_sum)
@@ -272,11 +310,15 @@ def clear_pair_sums(
     pair_elastic_out: wp.array(dtype=float),
     pair_point_out: wp.array(dtype=wp.vec3),
     pair_r2_out: wp.array(dtype=float),
+    pair_stiffness_out: wp.array(dtype=float),
+    pair_damp_force_out: wp.array(dtype=wp.vec3),
+    pair_damp_torque_i_out: wp.array(dtype=wp.vec3),
+    pair_damp_torque_j_out: wp.array(dtype=wp.vec3),
     pair_depth_out: wp.array(dtype=float),
 ):
-    """Zero the accumulators of the filled slots (the spring law's too, where it is compiled in)."""
+    """Zero the accumulators of the filled slots (the pair sums too, where they are compiled in)."""
     tid = wp.tid()
-    spring = pair_normal_out.shape[0] == pair_force_out.shape[0]
+    sums = pair_normal_out.shape[0] == pair_force_out.shape[0]
     for q in range(tid, pair_total_in[0], thread_count):
         p = pair_slot_in[q]
         pair_force_out[p] = wp.vec3(0.0)
@@ -285,7 +327,12 @@ def clear_pair_sums(
         pair_contacts_out[p] = 0
         pair_energy_out[p] = 0.0
         pair_depth_out[p] = 0.0
-        if spring:
+        if sums:
+            pair_stiffness_out[p] = 0.0
+            if pair_damp_force_out.shape[0] == pair_force_out.shape[0]:
+                pair_damp_force_out[p] = wp.vec3(0.0)
+                pair_damp_torque_i_out[p] = wp.vec3(0.0)
+                pair_damp_torque_j_out[p] = wp.vec3(0.0)
             pair_normal_out[p] = wp.vec3(0.0)
             pair_elastic_out[p] = 0.0
             pair_point_out[p] = wp.vec3(0.0)
@@ -296,7 +343,8 @@ def narrow_phase(model, state, contacts, pipe) -> None:
     """Contact forces of every candidate pair into the pair sums of ``contacts``."""
     m, s, c = model, state, contacts
     sums = [c.pair_force, c.pair_torque_i, c.pair_torque_j, c.pair_contacts, c.pair_energy, c.pair_normal,
-            c.pair_elastic, c.pair_point, c.pair_r2]
+            c.pair_elastic, c.pair_point, c.pair_r2, c.pair_stiffness, c.pair_damp_force, c.pair_damp_torque_i,
+            c.pair_damp_torque_j]
     pipe.launch(clear_pair_sums, dim=pipe.reduce_threads, inputs=[pipe.reduce_threads, c.pair_total, c.pair_slot],
                 outputs=[*sums, c.pair_depth])
     pipe.launch(

@@ -21,7 +21,8 @@ import functools
 
 import warp as wp
 
-from .contact_model import make_pair_law
+from ..restitution import EXPONENT_STEP, EXPONENTS
+from .contact_model import make_pair_law, no_pull_factor, pair_dashpot
 from .pipeline import module_options
 
 wp.set_module_options({"enable_backward": False})
@@ -33,7 +34,9 @@ def make_pair_reduce_kernel(features, deterministic: bool = False):
     average = features.reduction.value == "average"
     rotation, track_energy = features.rotation, features.track_energy
     spring, rolling = features.spring, bool(features.rolling)
+    sums, pair_damping = features.pair_sums, features.pair_damping
     pair_law = make_pair_law(features.damping, rolling)
+    exponent_count, exponent_first, exponent_step = len(EXPONENTS), float(EXPONENTS[0]), EXPONENT_STEP
 
     @wp.kernel(enable_backward=False, module="unique", module_options=module_options(deterministic))
     def pair_reduce(
@@ -50,6 +53,7 @@ def make_pair_reduce_kernel(features, deterministic: bool = False):
         material_pair_damping: wp.array(dtype=float),
         material_pair_friction: wp.array(dtype=float),
         material_pair_rolling: wp.array(dtype=float),
+        material_pair_zeta: wp.array(dtype=float),
         # Data in:
         particle_position_in: wp.array(dtype=wp.vec3d),
         particle_velocity_in: wp.array(dtype=wp.vec3),
@@ -66,6 +70,11 @@ def make_pair_reduce_kernel(features, deterministic: bool = False):
         pair_elastic_in: wp.array(dtype=float),
         pair_point_in: wp.array(dtype=wp.vec3),
         pair_r2_in: wp.array(dtype=float),
+        pair_stiffness_in: wp.array(dtype=float),
+        pair_damp_force_in: wp.array(dtype=wp.vec3),
+        pair_damp_torque_i_in: wp.array(dtype=wp.vec3),
+        pair_damp_torque_j_in: wp.array(dtype=wp.vec3),
+        pair_depth_in: wp.array(dtype=float),
         # Data in/out (history):
         pair_spring: wp.array(dtype=wp.vec3),
         pair_rolling: wp.array(dtype=wp.vec3),
@@ -91,24 +100,41 @@ def make_pair_reduce_kernel(features, deterministic: bool = False):
             f = scale * pair_force_in[p]
             t_i = scale * pair_torque_i_in[p]
             t_j = scale * pair_torque_j_in[p]
-            if wp.static(spring):
+            w_sum = float(0.0)
+            normal = wp.vec3(0.0)
+            arm_i = wp.vec3(0.0)
+            arm_j = wp.vec3(0.0)
+            v_rel = wp.vec3(0.0)
+            w_rel = wp.vec3(0.0)
+            mat = particle_material[i] * material_count + particle_material[j]
+            m_i = particle_mass[i]
+            m_j = particle_mass[j]
+            if wp.static(sums):
                 w_sum = pair_elastic_in[p]
                 normal = wp.normalize(pair_normal_in[p])
                 arm_i = pair_point_in[p] / w_sum  # the pair's contact point relative to i's centre
-                patch_r2 = wp.max(pair_r2_in[p] / w_sum - wp.dot(arm_i, arm_i), 0.0)
                 arm_j = arm_i - wp.vec3(particle_position_in[j] - particle_position_in[i])
                 v_rel = particle_velocity_in[j] - particle_velocity_in[i]
-                w_rel = wp.vec3(0.0)
                 if wp.static(rotation):
                     w_i = particle_angular_velocity_in[i]
                     w_j = particle_angular_velocity_in[j]
                     v_rel = v_rel + wp.cross(w_j, arm_j) - wp.cross(w_i, arm_i)
                     w_rel = w_i - w_j
-                mat = particle_material[i] * material_count + particle_material[j]
+            if wp.static(pair_damping):  # the pair's dashpot, calibrated to e, spread over its points
+                c_d = pair_dashpot(material_pair_zeta, mat * exponent_count, exponent_count, exponent_first,
+                                   exponent_step, scale * w_sum, scale * pair_stiffness_in[p], pair_depth_in[p],
+                                   wp.static(1 if average else 0), m_i * m_j / (m_i + m_j))
+                per_stiffness = -c_d / pair_stiffness_in[p]
+                f_d = per_stiffness * pair_damp_force_in[p]
+                keep = per_stiffness * no_pull_factor(wp.dot(f_d, normal), wp.dot(f, normal))
+                f = f + keep * pair_damp_force_in[p]
+                if wp.static(rotation):
+                    t_i = t_i + keep * pair_damp_torque_i_in[p]
+                    t_j = t_j + keep * pair_damp_torque_j_in[p]
+            if wp.static(spring):
+                patch_r2 = wp.max(pair_r2_in[p] / w_sum - wp.dot(arm_i, arm_i), 0.0)
                 r_i = particle_radius[i]
                 r_j = particle_radius[j]
-                m_i = particle_mass[i]
-                m_j = particle_mass[j]
                 # rolling inertia: the two bodies about their contact points, as spheres of the bounding radii
                 i_i = 1.4 * m_i * r_i * r_i
                 i_j = 1.4 * m_j * r_j * r_j
@@ -146,9 +172,10 @@ def reduce_pairs(model, state, contacts, pipe) -> None:
         dim=pipe.reduce_threads,
         inputs=[c.neighbors_per_particle, pipe.reduce_threads, pipe.dt, m.particle_material, m.particle_radius,
                 m.particle_mass, len(m.materials), m.material_pair_e_star, m.material_pair_g_star,
-                m.material_pair_damping, m.material_pair_friction, m.material_pair_rolling, s.position, s.velocity,
-                s.angular_velocity, c.pair_total, c.pair_slot, c.partner, c.pair_force, c.pair_torque_i,
-                c.pair_torque_j, c.pair_contacts, c.pair_energy, c.pair_normal, c.pair_elastic, c.pair_point,
-                c.pair_r2, c.pair_spring, c.pair_rolling],
+                m.material_pair_damping, m.material_pair_friction, m.material_pair_rolling, m.material_pair_zeta,
+                s.position, s.velocity, s.angular_velocity, c.pair_total, c.pair_slot, c.partner, c.pair_force,
+                c.pair_torque_i, c.pair_torque_j, c.pair_contacts, c.pair_energy, c.pair_normal, c.pair_elastic,
+                c.pair_point, c.pair_r2, c.pair_stiffness, c.pair_damp_force, c.pair_damp_torque_i,
+                c.pair_damp_torque_j, c.pair_depth, c.pair_spring, c.pair_rolling],
         outputs=[s.force, s.torque, c.elastic_energy],
     )

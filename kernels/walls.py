@@ -29,11 +29,15 @@ import functools
 
 import warp as wp
 
+from ..restitution import EXPONENT_STEP, EXPONENTS
 from .contact_model import (
     make_contact_elastic,
     make_contact_energy,
     make_contact_force,
+    make_contact_stiffness,
     make_pair_law,
+    no_pull_factor,
+    pair_dashpot,
 )
 from .pipeline import module_options
 
@@ -112,10 +116,15 @@ def make_wall_contact_kernel(features, boxes: bool, deterministic: bool = False,
     average = f.reduction.value == "average"
     area = f.contact_model.value == "area"
     spring, rolling = f.spring, bool(f.rolling)
+    sums, pair_damping = f.pair_sums, f.pair_damping
+    deepest = track_depth or pair_damping
     # under the spring law friction acts per (particle, wall), after the block's sums
-    contact_force = make_contact_force(f.damping, f.friction and not spring, area, no_tension=spring)
+    contact_force = make_contact_force(f.damping and not pair_damping, f.friction and not spring, area,
+                                       no_tension=spring)
     contact_energy = make_contact_energy(area)
     contact_elastic = make_contact_elastic(area)
+    contact_stiffness = make_contact_stiffness(area)
+    exponent_count, exponent_first, exponent_step = len(EXPONENTS), float(EXPONENTS[0]), EXPONENT_STEP
     pair_law = make_pair_law(f.damping, rolling)
 
     @wp.kernel(enable_backward=False, module="unique", module_options=module_options(deterministic, records_per_thread))
@@ -135,6 +144,7 @@ def make_wall_contact_kernel(features, boxes: bool, deterministic: bool = False,
         material_pair_friction: wp.array(dtype=float),
         material_pair_g_star: wp.array(dtype=float),
         material_pair_rolling: wp.array(dtype=float),
+        material_pair_zeta: wp.array(dtype=float),
         friction_speed: float,
         dt: float,
         wall_count: int,
@@ -208,6 +218,9 @@ def make_wall_contact_kernel(features, boxes: bool, deterministic: bool = False,
             wn_sum = wp.vec3(0.0)
             wx_sum = wp.vec3(0.0)
             wr2_sum = float(0.0)
+            k_sum = float(0.0)
+            g_sum = wp.vec3(0.0)
+            g_t = wp.vec3(0.0)
             reversed_count = int(0)
             for k in range(lane, nodes, lanes):
                 node_arm = wp.quat_rotate(q, node_position[first + k])  # node - particle centre
@@ -241,9 +254,16 @@ def make_wall_contact_kernel(features, boxes: bool, deterministic: bool = False,
                     t_sum = t_sum + wp.cross(arm, f)
                 if wp.static(track_energy):
                     e_sum = e_sum + contact_energy(depth, e_star, r, area_weight)
-                if wp.static(track_depth):
+                if wp.static(deepest):
                     depth_max = wp.max(depth_max, depth)
-                if wp.static(spring):
+                if wp.static(sums):
+                    k_node = contact_stiffness(depth, 1.0, area_weight, e_star, r)
+                    k_sum = k_sum + k_node
+                    if wp.static(pair_damping):  # the contact's dashpot spread over the points by their stiffness
+                        g = (k_node * wp.dot(v_rel, n)) * n
+                        g_sum = g_sum + g
+                        if wp.static(rotation):
+                            g_t = g_t + wp.cross(arm, g)
                     weight = contact_elastic(depth, 1.0, area_weight, e_star, r)
                     w_sum = w_sum + weight
                     wn_sum = wn_sum + weight * n
@@ -262,9 +282,14 @@ def make_wall_contact_kernel(features, boxes: bool, deterministic: bool = False,
                 t_sum = wp.tile_extract(wp.tile_sum(wp.tile(t_sum, preserve_type=True)), 0)
             if wp.static(track_energy):
                 e_sum = wp.tile_extract(wp.tile_sum(wp.tile(e_sum)), 0)
-            if wp.static(track_depth):
+            if wp.static(deepest):
                 depth_max = wp.tile_extract(wp.tile_max(wp.tile(depth_max)), 0)
-            if wp.static(spring):
+            if wp.static(pair_damping):
+                g_sum = wp.tile_extract(wp.tile_sum(wp.tile(g_sum, preserve_type=True)), 0)
+                if wp.static(rotation):
+                    g_t = wp.tile_extract(wp.tile_sum(wp.tile(g_t, preserve_type=True)), 0)
+            if wp.static(sums):
+                k_sum = wp.tile_extract(wp.tile_sum(wp.tile(k_sum)), 0)
                 w_sum = wp.tile_extract(wp.tile_sum(wp.tile(w_sum)), 0)
                 wn_sum = wp.tile_extract(wp.tile_sum(wp.tile(wn_sum, preserve_type=True)), 0)
                 wx_sum = wp.tile_extract(wp.tile_sum(wp.tile(wx_sum, preserve_type=True)), 0)
@@ -274,6 +299,18 @@ def make_wall_contact_kernel(features, boxes: bool, deterministic: bool = False,
                 scale = 1.0 / float(count)
             f_wall = scale * f_sum
             t_wall = scale * t_sum
+            if wp.static(pair_damping):  # one dashpot per (particle, wall) contact, calibrated to e
+                if lane == 0:
+                    normal = wp.normalize(wn_sum)
+                    c_d = pair_dashpot(material_pair_zeta, mat * exponent_count, exponent_count, exponent_first,
+                                       exponent_step, scale * w_sum, scale * k_sum, depth_max,
+                                       wp.static(1 if average else 0), m_i)
+                    per_stiffness = -c_d / k_sum
+                    keep = per_stiffness * no_pull_factor(wp.dot(per_stiffness * g_sum, normal),
+                                                          wp.dot(f_wall, normal))
+                    f_wall = f_wall + keep * g_sum
+                    if wp.static(rotation):
+                        t_wall = t_wall + keep * g_t
             if wp.static(spring):  # the wall is the first body, the particle the second (lane 0's history)
                 if lane == 0:
                     normal = wp.normalize(wn_sum)
@@ -320,8 +357,8 @@ def wall_contacts(model, state, control, contacts, pipe) -> None:
         inputs=[m.shape_node_start, m.shape_node_count, m.node_position, m.node_area, m.particle_shape,
                 m.particle_material, m.particle_radius, m.particle_mass, len(m.materials), m.material_pair_e_star,
                 m.material_pair_damping, m.material_pair_friction, m.material_pair_g_star, m.material_pair_rolling,
-                m.friction_speed, pipe.dt, m.wall_count, m.wall_kind, m.wall_position, m.wall_normal,
-                m.wall_orientation, m.wall_half_extent, m.wall_material, control.wall_active, s.position,
+                m.material_pair_zeta, m.friction_speed, pipe.dt, m.wall_count, m.wall_kind, m.wall_position,
+                m.wall_normal, m.wall_orientation, m.wall_half_extent, m.wall_material, control.wall_active, s.position,
                 s.orientation, s.velocity, s.angular_velocity, c.wall_spring, c.wall_rolling],
         outputs=[s.force, s.torque, c.wall_reaction, c.elastic_energy, c.max_depth, c.reversed_contacts],
         block_dim=WALL_LANES,

@@ -6,7 +6,7 @@
 # the same way.
 from .builder import SceneBuilder
 from .errors import CapacityError, DeviceError, InputError, MeshError, SdfdemError, SimulationError
-from .features import ContactModel, ContactReduction, Features, NormalForce, SdfSampler
+from .features import ContactModel, ContactReduction, Features, NormalDamping, NormalForce, SdfSampler
 from .kernels.walls import WallKind
 from .materials import Material
 from .model import Contacts, Control, Model, State
@@ -27,6 +27,7 @@ __all__ = [
     "Material",
     "MeshError",
     "Model",
+    "NormalDamping",
     "NormalForce",
     "SceneBuilder",
     "SdfGrid",

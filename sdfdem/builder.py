@@ -16,6 +16,7 @@ from .kernels.broad_phase import grid_dim
 from .kernels.walls import WallKind
 from .materials import Material, damping_ratio, effective_modulus, effective_shear_modulus
 from .model import Contacts, Control, Model, State
+from .restitution import EXPONENTS, damping_ratios
 from .sdf_samplers import make_texture, make_volume
 from .shapes import Shape
 from .transforms import quat_to_matrix
@@ -437,7 +438,8 @@ class SceneBuilder:
         est = MemoryEstimate()
         # State (116 B) and its rollback copy; Model per particle (44 B); the pair list's per-particle arrays
         est.add("particles", n * (2 * 116 + 44 + 2 * 24 + 8), f"{n} x 284 B (state, rollback copy, model)")
-        per_slot = 52 + (84 if feats.spring else 0)
+        per_slot = 52 + (36 if feats.pair_sums else 0) + (52 if feats.spring else 0)
+        per_slot += 36 if feats.pair_damping else 0
         rollback = 8 + (24 if feats.spring else 0)  # the persistent pair arrays' rollback copies
         est.add("pair list", n * k * (per_slot + rollback),
                 f"{n} particles x {k} slots x {per_slot + rollback} B "
@@ -572,6 +574,7 @@ class SceneBuilder:
         friction = np.zeros((m, m))
         g_star = np.zeros((m, m))
         rolling = np.zeros((m, m))
+        zeta = np.zeros((m, m, len(EXPONENTS) if feats.pair_damping else 1))
         for a in range(m):
             for b in range(m):
                 e_star[a, b] = effective_modulus(self.materials[a], self.materials[b])
@@ -579,6 +582,8 @@ class SceneBuilder:
                 damping[a, b] = damping_ratio(self._pair_value(a, b, "restitution"))
                 friction[a, b] = self._pair_value(a, b, "friction")
                 rolling[a, b] = self._pair_value(a, b, "rolling_friction")
+                if feats.pair_damping:
+                    zeta[a, b] = damping_ratios(self._pair_value(a, b, "restitution"))
 
         shape_ids = np.asarray(self._p_shape, dtype=np.int32)
         mat_ids = np.asarray(self._p_material, dtype=np.int32)
@@ -625,6 +630,7 @@ class SceneBuilder:
             material_pair_friction=arr(friction.ravel().astype(np.float32), float),
             material_pair_g_star=arr(g_star.ravel().astype(np.float32), float),
             material_pair_rolling=arr(rolling.ravel().astype(np.float32), float),
+            material_pair_zeta=arr(zeta.ravel().astype(np.float32), float),
             particle_shape=arr(shape_ids, int),
             particle_material=arr(mat_ids, int),
             particle_mass=arr(mass.astype(np.float32), float),
@@ -678,6 +684,8 @@ def _allocate_contacts(dev, model: Model, neighbors: int, skin: float) -> Contac
     f = model.features
     spring = f.spring
     history = slots if spring else 1  # the spring law's per-pair arrays; one placeholder element otherwise
+    sums = slots if f.pair_sums else 1  # the pair sums of the spring law and the pair dashpot
+    damp = slots if f.pair_damping else 1  # the pair dashpot's stiffness-weighted normal velocities
     wall_history = n * walls if spring and f.walls else 1
     dim = grid_dim(n)
     grid = wp.HashGrid(dim, dim, dim, device=dev, dtype=wp.float64)
@@ -704,10 +712,14 @@ def _allocate_contacts(dev, model: Model, neighbors: int, skin: float) -> Contac
         pair_torque_j=zeros(slots, wp.vec3),
         pair_contacts=zeros(slots, int),
         pair_energy=zeros(slots, float),
-        pair_normal=zeros(history, wp.vec3),
-        pair_elastic=zeros(history, float),
-        pair_point=zeros(history, wp.vec3),
-        pair_r2=zeros(history, float),
+        pair_normal=zeros(sums, wp.vec3),
+        pair_elastic=zeros(sums, float),
+        pair_point=zeros(sums, wp.vec3),
+        pair_r2=zeros(sums, float),
+        pair_stiffness=zeros(sums, float),
+        pair_damp_force=zeros(damp, wp.vec3),
+        pair_damp_torque_i=zeros(damp, wp.vec3),
+        pair_damp_torque_j=zeros(damp, wp.vec3),
         pair_spring=zeros(history, wp.vec3),
         pair_rolling=zeros(history, wp.vec3),
         old_pair_count=zeros(n if spring else 1, int),

@@ -54,6 +54,22 @@ class FrictionModel(enum.Enum):
     ``(v_t/v_eps)(2 - v_t/v_eps)`` below ``v_eps``. No static state: loaded contacts creep."""
 
 
+class NormalDamping(enum.Enum):
+    """Where the normal dashpot acts (compiled only where some restitution < 1)."""
+
+    NODE = "node"
+    """A dashpot at every contact point, ``beta sqrt(5 m* k_n)`` of the point's Hertz stiffness
+    (paper eq. 13; the paper's scenes use it); the pair's restitution then differs from e, by a
+    margin that grows with the node count under summing (docs/accuracy.md#restitution)."""
+    PAIR = "pair"
+    """One dashpot per contacting pair (and per particle-wall contact) on the normal velocity at the
+    pair's contact point, ``2 zeta sqrt(m* k)`` with k the pair's own stiffness and zeta calibrated
+    for e at the pair's force exponent (:mod:`sdfdem.restitution`); the total normal force never
+    pulls. The dashpot is spread over the contact points in proportion to their stiffness, so it
+    also damps a face rocking on another. The contact points give the elastic force only. The
+    default."""
+
+
 class SdfSampler(enum.Enum):
     """How the narrow phase reads a shape's SDF grid (all three interpolate the same node values)."""
 
@@ -93,6 +109,7 @@ class Features:
     walls: bool | None = None
     rotation: bool = True
     friction_model: FrictionModel = FrictionModel.SPRING
+    normal_damping: NormalDamping = NormalDamping.PAIR
     reduction: ContactReduction = ContactReduction.AVERAGE
     normal_force: NormalForce = NormalForce.POTENTIAL
     contact_model: ContactModel = ContactModel.NODE_HERTZ
@@ -104,7 +121,7 @@ class Features:
 
     def __post_init__(self):
         enums = (("reduction", ContactReduction), ("normal_force", NormalForce), ("contact_model", ContactModel),
-                 ("sampler", SdfSampler), ("friction_model", FrictionModel))
+                 ("sampler", SdfSampler), ("friction_model", FrictionModel), ("normal_damping", NormalDamping))
         for name, kind in enums:
             value = getattr(self, name)
             if not isinstance(value, kind):
@@ -138,6 +155,17 @@ class Features:
         """The spring law is compiled in (friction or rolling resistance under friction_model 'spring'):
         pairs keep history."""
         return bool(self.friction or self.rolling) and self.friction_model is FrictionModel.SPRING
+
+    @property
+    def pair_damping(self) -> bool:
+        """The normal dashpot acts once per pair (``normal_damping="pair"`` in a scene with damping)."""
+        return bool(self.damping) and self.normal_damping is NormalDamping.PAIR
+
+    @property
+    def pair_sums(self) -> bool:
+        """The narrow phase sums each pair's elastic force, normal, contact point and stiffness
+        (for the spring law or the pair dashpot)."""
+        return self.spring or self.pair_damping
 
     def as_dict(self) -> dict:
         return {f.name: (v.value if isinstance(v, enum.Enum) else v)

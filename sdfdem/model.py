@@ -76,6 +76,9 @@ class Model:
     """Mindlin effective shear modulus G* of each pair [Pa], float32, shape (M*M,)."""
     material_pair_rolling: wp.array
     """Rolling-resistance coefficient mu_r of each pair [1], float32, shape (M*M,)."""
+    material_pair_zeta: wp.array
+    """Pair dashpot: damping ratio zeta of each pair at each exponent of ``sdfdem.restitution.EXPONENTS``
+    [1], float32, shape (M*M*K,) (one placeholder element without the pair dashpot)."""
 
     # particles
     particle_shape: wp.array
@@ -201,6 +204,15 @@ class Contacts:
     """Spring law: sum of the contact points' elastic normal forces [N], float32, shape (S,)."""
     pair_point: wp.array
     """Spring law: sum of elastic force x contact point relative to i's centre [N m], vec3, shape (S,)."""
+    pair_stiffness: wp.array
+    """Pair sums: the contact points' elastic stiffness d F_el / d d summed [N/m], float32, shape (S,)."""
+    pair_damp_force: wp.array
+    """Pair dashpot: the contact points' stiffness x normal velocity x normal summed, as a force on j
+    [N/m x m/s], vec3, shape (S,) (one placeholder element without the pair dashpot)."""
+    pair_damp_torque_i: wp.array
+    """Pair dashpot: the same points' moments about i's centre [N m / (N s/m)], vec3, shape (S,)."""
+    pair_damp_torque_j: wp.array
+    """Pair dashpot: their moments about j's centre, vec3, shape (S,)."""
     pair_r2: wp.array
     """Spring law: sum of elastic force x squared distance of the contact points from i's centre [N m^2],
     float32, shape (S,)."""

@@ -70,15 +70,17 @@ def test_features_that_are_used_are_compiled_in():
     sim.step(2)
     assert "wall_contacts" in sim.kernels_per_step
     narrow = generated_source(narrow_kernel(sim))
-    # the spring law (the default): friction once per pair in the reduction, none per node
-    assert "mu * wp.max(f_n" not in narrow and "beta * wp.sqrt" in narrow
-    assert "pair_law" in generated_source(pair_reduce_kernel(sim))
+    # the defaults: the spring law's friction and the dashpot once per pair, in the reduction, none per node
+    assert "mu * wp.max(f_n" not in narrow and "beta * wp.sqrt" not in narrow
+    reduce = generated_source(pair_reduce_kernel(sim))
+    assert "pair_law" in reduce and "pair_dashpot" in reduce
     assert "accel = accel + gravity_accel" in generated_source(integrate_begin_kernel(sim))
     paper = two_spheres(gravity=(0, 0, -9.81), friction=0.3, restitution=0.5, plane=True).build(
-        "cpu", dt=1e-5, features=Features(friction_model="regularised"))
+        "cpu", dt=1e-5, features=Features(friction_model="regularised", normal_damping="node"))
     paper_narrow = generated_source(narrow_kernel(paper))
     assert "mu * wp.max(f_n" in paper_narrow and "beta * wp.sqrt" in paper_narrow, "eqs. 13 and 17 at every node"
-    assert "pair_law" not in generated_source(pair_reduce_kernel(paper))
+    paper_reduce = generated_source(pair_reduce_kernel(paper))
+    assert "pair_law" not in paper_reduce and "pair_dashpot" not in paper_reduce
 
 
 def test_rotation_off_keeps_orientations():

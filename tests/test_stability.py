@@ -134,10 +134,13 @@ def test_extreme_mass_or_size_ratio_conserves_momentum(ratio_kind, device, recor
     assert sim.velocities()[0, 0] < 0.5, "the small one bounced"
 
 
-def test_deep_initial_overlap_separates_within_an_energy_bound(device, record_property):
+@pytest.mark.parametrize("damping", ["pair", "node"])
+def test_deep_initial_overlap_separates_within_an_energy_bound(damping, device, record_property):
     """Two spheres placed 40 % overlapping (the deepest initial overlap the builder accepts with a warning;
     50 % is refused, tests/test_careless.py): pushed apart, and the kinetic energy they leave with is at
-    most the elastic energy stored at the start (nothing is created)."""
+    most the work the contact force can do (nothing is created); with the paper's per-point dashpots also at
+    most the elastic energy the diagnostics report (under averaging that energy is not the potential of
+    the averaged force, so the pair dashpot, which dissipates less, can leave with 7 % more)."""
     from sdfdem.overlaps import OverlapWarning
 
     mat = Material(2000.0, 1e7, 0.2, restitution=0.5)
@@ -148,15 +151,21 @@ def test_deep_initial_overlap_separates_within_an_energy_bound(device, record_pr
     b.add_particle(s, mat, position=(0.8 * r, 0.0, 0.0))
     dt = b.suggest_time_step().suggested
     with pytest.warns(OverlapWarning, match="start overlapping"):
-        sim = b.build(device, dt=dt, features=Features(track_energy=True), time_step_check="error")
+        sim = b.build(device, dt=dt, features=Features(track_energy=True, normal_damping=damping),
+                      time_step_check="error")
     stored = sim.energies()["elastic"]
+    # the elastic force grows with the overlap, so the work it can do in separating the pair is at most the
+    # initial force times the initial overlap
+    work_bound = float(np.linalg.norm(sim.forces()[0])) * 0.4 * r
     assert stored > 0.0
     sim.step(int(0.02 / dt))
     x = sim.positions()
     record_property("dt_s", dt)
     record_property("kinetic_after_over_stored_elastic", sim.energies()["kinetic"] / stored)
     assert x[1, 0] - x[0, 0] > 2 * r, "separated"
-    assert sim.energies()["kinetic"] <= 1.05 * stored, "no explosion of energy beyond what was stored"
+    assert sim.energies()["kinetic"] <= work_bound, "no energy beyond what the contact force could do"
+    if damping == "node":  # the per-point dashpots dissipate more than the averaged energy's error
+        assert sim.energies()["kinetic"] <= 1.05 * stored, "no explosion of energy beyond what was stored"
 
 
 def test_scene_far_from_the_origin_matches_the_scene_at_the_origin(device, record_property):
@@ -222,18 +231,9 @@ FLAKE_ROCKS = pytest.mark.xfail(
 )
 
 
-NEEDLE_WOBBLES = pytest.mark.xfail(
-    reason="the averaging rule's limit cycle under the spring law: a needle lying on a line of nodes keeps "
-    "wobbling (kinetic energy ~3e-6 m g R after 1.2 s, spinning about the vertical) where the regularised "
-    "law's strong tangential damping settles it; the summing rule settles under both laws"
-)
-
-
 def _extreme_case(n, r, law):
     if (n, r) == ("flake", "average"):
         return pytest.param(n, r, law, marks=FLAKE_ROCKS)
-    if (n, r, law) == ("needle", "average", "spring"):
-        return pytest.param(n, r, law, marks=NEEDLE_WOBBLES)
     return (n, r, law)
 
 

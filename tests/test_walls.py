@@ -21,34 +21,42 @@ def face_down(shape: Shape) -> np.ndarray:
     return quat_from_axis_angle(axis if np.linalg.norm(axis) > 1e-12 else [1.0, 0.0, 0.0], angle)
 
 
-def drop(shape, orientation, device, *, height=0.002, restitution=0.5, friction=0.5, dt=1e-5, reduction="average"):
+def drop(shape, orientation, device, *, height=0.002, restitution=0.5, friction=0.5, dt=1e-5, reduction="average",
+         damping="pair"):
     mat = Material(2000.0, 1e7, 0.2, restitution=restitution, friction=friction)
     b = SceneBuilder(gravity=(0.0, 0.0, -9.81))
     bottom = -rotate(orientation, shape.vertices)[:, 2].min()
     b.add_particle(shape, mat, position=(0.0, 0.0, bottom + height), orientation=orientation)
     b.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), mat, name="floor")
-    return b.build(device, dt=dt, features=Features(reduction=reduction))
+    return b.build(device, dt=dt, features=Features(reduction=reduction, normal_damping=damping))
 
 
 AVERAGING_LIMIT_CYCLE = (
     "with the paper's averaging rule (eq. 20) the pair force jumps when a contact point appears or "
     "disappears (mean of 2 -> mean of 3); a sphere rocking on a face over one edge gains energy at each "
-    "switch and keeps rocking (a limit cycle, KE ~1e-7 J here) instead of settling; the summing rule "
-    "has no such jump and settles"
+    "switch and keeps rocking (a limit cycle, KE ~1e-7 J here) instead of settling under the paper's "
+    "per-point dashpots; the summing rule has no such jump and settles, and the pair dashpot (spread over "
+    "the points by their stiffness) damps the rocking faster than the switches feed it"
 )
 
 
 @pytest.mark.parametrize(
-    "kind,reduction,restitution,seconds",
+    "kind,reduction,restitution,seconds,damping",
     [
-        ("box", "average", 0.5, 0.4),
-        ("box", "sum", 0.5, 0.4),
-        ("sphere", "sum", 0.3, 1.2),  # the rocking of a faceted sphere on its face damps slowly
-        pytest.param("sphere", "average", 0.3, 1.2, marks=pytest.mark.xfail(reason=AVERAGING_LIMIT_CYCLE)),
+        ("box", "average", 0.5, 0.4, "pair"),
+        ("box", "sum", 0.5, 0.4, "pair"),
+        ("box", "average", 0.5, 0.4, "node"),
+        ("sphere", "sum", 0.3, 1.2, "pair"),  # the rocking of a faceted sphere on its face damps slowly
+        ("sphere", "sum", 0.3, 1.2, "node"),
+        pytest.param("sphere", "average", 0.3, 1.2, "pair", marks=pytest.mark.xfail(
+            reason="the pair dashpot settles it (kinetic energy < 1e-8 m g R) but the floor's tangential reaction "
+            "still swings at 1.3e-3 m g, above the 1e-3 m g asked: the averaged force's jumps keep a small "
+            "rocking")),
+        pytest.param("sphere", "average", 0.3, 1.2, "node", marks=pytest.mark.xfail(reason=AVERAGING_LIMIT_CYCLE)),
     ],
 )
 def test_dropped_particle_comes_to_rest_on_the_floor_with_normal_force_mg(kind, reduction, restitution, seconds,
-                                                                          device):
+                                                                          damping, device):
     if kind == "sphere":
         shape = Shape.icosphere(0.01, cells_across=32)
         q = face_down(shape)
@@ -56,7 +64,7 @@ def test_dropped_particle_comes_to_rest_on_the_floor_with_normal_force_mg(kind, 
         shape = Shape.box(0.02, 0.015, 0.01, cells_across=32)
         q = quat_from_euler_deg(x=20.0, y=10.0)  # lands on an edge, tips over, settles flat
     dt = 2e-5
-    sim = drop(shape, q, device, restitution=restitution, dt=dt, reduction=reduction)
+    sim = drop(shape, q, device, restitution=restitution, dt=dt, reduction=reduction, damping=damping)
     mg = sim.masses()[0] * 9.81
     assert sim.model.features.friction and sim.model.features.damping
     sim.step(int(round(seconds / dt)))

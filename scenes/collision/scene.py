@@ -112,6 +112,7 @@ class CollisionScene(Scene):
             sampler=options.sampler,
             track_energy=True,
             track_max_depth=True,
+            normal_damping="node",  # the paper's eq. 13 (the collision is elastic: e = 1, no dashpot either way)
         )
         self._shape, self._material = shape, material
         return b, {"dt": options.dt, "features": features}

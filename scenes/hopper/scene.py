@@ -201,7 +201,8 @@ class HopperScene(Scene):
             "opening_offset": off,
         }
         self._shape = shape
-        features = Features(reduction=options.reduction, sampler=options.sampler, friction_model=options.friction)
+        features = Features(reduction=options.reduction, sampler=options.sampler, friction_model=options.friction,
+                            normal_damping="node")  # the paper's eq. 13
         return b, {"dt": options.dt, "friction_speed": options.friction_speed, "features": features}
 
     def after_build(self, sim):
