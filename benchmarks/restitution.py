@@ -30,13 +30,13 @@ RESTITUTIONS = (0.2, 0.5, 0.8)
 
 
 def rebound_ratio(subdivisions: int, e: float, model: str, against: str, material: str, damping: str,
-                  device="cpu") -> float:
+                  device="cpu", cells_across: int = 64) -> float:
     """Rebound / impact normal speed of a head-on impact of two equal spheres (``against="pair"``) or
     of one sphere on a plane (``"wall"``), without rotation, at a quarter of the suggested dt."""
     modulus, density, speed = MATERIALS[material]
     contact_model, reduction = MODELS[model]
     b = SceneBuilder()
-    s = b.add_shape(Shape.icosphere(R, subdivisions=subdivisions))
+    s = b.add_shape(Shape.icosphere(R, subdivisions=subdivisions, cells_across=cells_across))
     m = b.add_material(Material(density, modulus, 0.3, restitution=e))
     gap = 1e-4
     if against == "wall":

@@ -4,6 +4,8 @@ per-node Hertz under both reduction rules, soft slow and stiff fast impacts."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -11,8 +13,10 @@ from benchmarks.restitution import rebound_ratio
 from sdfdem.restitution import EXPONENTS, damping_ratios, restitution_curve
 
 
-def rebound(subdivisions, e, reduction, against, material, device="cpu", damping="pair"):
-    return rebound_ratio(subdivisions, e, f"node-{reduction}", against, material, damping, device)
+@functools.cache  # an impact is deterministic on the CPU: the tests below share their runs
+def rebound(subdivisions, e, reduction, against, material, device="cpu", damping="pair", cells=32):
+    # a 32-cell SDF unless asked (the benchmark's table uses 64): the SDF builds dominate these short runs
+    return rebound_ratio(subdivisions, e, f"node-{reduction}", against, material, damping, device, cells_across=cells)
 
 
 def test_calibration_is_monotone_and_reaches_the_undamped_limit():
@@ -53,7 +57,7 @@ def test_pair_dashpot_rebounds_at_the_input_restitution_stiff_and_fast(e, agains
 
 
 def test_the_papers_node_dashpots_miss_the_restitution_the_pair_dashpot_keeps():
-    # the per-node dashpots (eq. 13) under summing: the rebound is far below e at 162 nodes
-    node = rebound(2, 0.2, "sum", "pair", "soft-slow", damping="node")
-    pair = rebound(2, 0.2, "sum", "pair", "soft-slow", damping="pair")
+    # the per-node dashpots (eq. 13) under summing: the rebound is far below e at 162 nodes (64-cell SDF)
+    node = rebound(2, 0.2, "sum", "pair", "soft-slow", damping="node", cells=64)
+    pair = rebound(2, 0.2, "sum", "pair", "soft-slow", damping="pair", cells=64)
     assert abs(node - 0.2) > 0.1 and abs(pair - 0.2) < 0.01
