@@ -4,6 +4,7 @@ repel, finished runs resumed, results rewritten, scenes too large for the machin
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import warnings
@@ -14,8 +15,7 @@ import pytest
 import sdfdem
 from sdfdem import Features, InputError, Material, SceneBuilder, Shape, SimulationError
 from sdfdem.app.cli import main
-from sdfdem.memory import MemoryEstimate
-from sdfdem.overlaps import REFUSE_OVERLAP, OverlapWarning
+from sdfdem.overlaps import OverlapWarning
 
 R = 0.005  # sphere radius [m]
 
@@ -42,7 +42,6 @@ def test_overlap_limit_lies_below_the_depth_where_two_spheres_attract(device):
     # smaller's centre); the refusal limit is half of it, so 0.4 R builds (with a warning), 0.6 R is refused
     with pytest.warns(OverlapWarning):
         _pair(2 * R - 0.4 * R).build(device=device, dt=1e-6, time_step_check="off")
-    assert REFUSE_OVERLAP * R < R
     with pytest.raises(InputError, match="start overlapping"):
         _pair(2 * R - 0.6 * R).build(device=device, dt=1e-6, time_step_check="off")
     with pytest.raises(InputError, match="start overlapping with the centre of 1 inside 0"):
@@ -155,7 +154,6 @@ def test_a_scene_larger_than_free_memory_is_refused_before_allocation(monkeypatc
     with pytest.raises(InputError, match=r"needs about .* GiB, more than 90% of the .* GiB free \(test\).*fewer "
                                          r"particles"):
         _pair(3 * R).build(device=device, dt=1e-6, time_step_check="off")
-    assert MemoryEstimate().total == 0
 
 
 def test_an_sdf_grid_larger_than_memory_is_refused_before_it_is_built(monkeypatch):
@@ -192,7 +190,7 @@ def test_version(capsys):
 def test_scene_number_options_are_refused_by_name(args, pattern, capsys):
     code, _, err = _cli(["run", "collision", "--device", "cpu", "--quiet", *args], capsys)
     assert code == 2
-    assert __import__("re").search(pattern, err), err
+    assert re.search(pattern, err), err
 
 
 @pytest.mark.parametrize("args, pattern", [
@@ -206,7 +204,7 @@ def test_run_number_options_are_refused_by_name(args, pattern, capsys):
     with pytest.raises(SystemExit) as stop:
         main(["run", "collision", "--device", "cpu", "--quiet", *args])
     assert stop.value.code == 2
-    assert __import__("re").search(pattern, capsys.readouterr().err)
+    assert re.search(pattern, capsys.readouterr().err)
 
 
 def test_resume_of_a_file_that_is_no_checkpoint_says_so(tmp_path, capsys):

@@ -15,34 +15,26 @@ RUN_OPTIONS = ("device", "steps", "time", "json", "png", "quiet", "usd", "usd_ev
                "checkpoint", "checkpoint_every", "checkpoint_interval", "resume", "deterministic")
 
 
-def _count(flag: str):
-    """An argparse type: an integer >= 1 (argparse names ``flag`` in the refusal)."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"takes a whole number >= 1, got {text!r}") from None
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-        return value
-
-    return parse
+def _count(text: str) -> int:
+    """An argparse type: a whole number >= 1 (argparse puts the flag's name before the refusal)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"takes a whole number >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
 
 
-def _positive(flag: str, unit: str):
-    """An argparse type: a finite number > 0 (argparse names ``flag`` in the refusal)."""
-
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"takes a number of {unit}, got {text!r}") from None
-        if not math.isfinite(value) or value <= 0.0:
-            raise argparse.ArgumentTypeError(f"must be a finite number of {unit} > 0, got {text}")
-        return value
-
-    return parse
+def _seconds(text: str) -> float:
+    """An argparse type: a finite number of seconds > 0 (argparse names the flag)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"takes a number of seconds, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds > 0, got {text}")
+    return value
 
 
 #: A negative number as a user types it (-1, -2e-5, -.5, -inf, -nan): argparse reads "-2e-5" as an option.
@@ -71,24 +63,24 @@ def _run_parser(scene) -> tuple[argparse.ArgumentParser, set[str]]:
     common = parser.add_argument_group("run")
     common.add_argument("--device", default=None, help="cpu, cuda, cuda:N (default: the first GPU if any, else cpu)")
     length = common.add_mutually_exclusive_group()
-    length.add_argument("--steps", type=_count("--steps"), default=None,
+    length.add_argument("--steps", type=_count, default=None,
                         help="number of time steps (with --resume: the run's new total length)")
-    length.add_argument("--time", type=_positive("--time", "seconds"), default=None,
+    length.add_argument("--time", type=_seconds, default=None,
                         help="simulated time [s] (with --resume: the run's new end time)")
     common.add_argument("--json", default=None, metavar="PATH", help="write the run's metrics as JSON")
     common.add_argument("--png", default=None, metavar="PATH", help="write the scene's picture(s)")
     common.add_argument("--quiet", action="store_true", help="no progress bar, no Warp messages")
     common.add_argument("--usd", default=None, metavar="PATH", help="stream the run to a USD stage (.usda/.usd)")
     usd_every = common.add_mutually_exclusive_group()
-    usd_every.add_argument("--usd-every", type=_count("--usd-every"), default=None, metavar="N",
+    usd_every.add_argument("--usd-every", type=_count, default=None, metavar="N",
                            help="a USD frame every N steps")
-    usd_every.add_argument("--usd-interval", type=_positive("--usd-interval", "seconds"), default=None, metavar="T",
+    usd_every.add_argument("--usd-interval", type=_seconds, default=None, metavar="T",
                            help="a USD frame every T simulated seconds (default: the scene's sample interval)")
     common.add_argument("--usd-velocities", action="store_true", help="also write velocities to USD")
     common.add_argument("--checkpoint", default=None, metavar="PATH", help="write checkpoints to PATH (.npz)")
-    common.add_argument("--checkpoint-every", type=_count("--checkpoint-every"), default=None, metavar="N",
+    common.add_argument("--checkpoint-every", type=_count, default=None, metavar="N",
                         help="a checkpoint every N steps")
-    common.add_argument("--checkpoint-interval", type=_positive("--checkpoint-interval", "seconds"), default=None,
+    common.add_argument("--checkpoint-interval", type=_seconds, default=None,
                         metavar="S",
                         help="a checkpoint every S seconds of wall time")
     common.add_argument("--resume", default=None, metavar="CHECKPOINT",
