@@ -52,7 +52,8 @@ from sdfdem.scenes import get_scene
 
 MODELS = {"node-average (paper)": {"reduction": "average", "contact_model": "node"},
           "node-sum": {"reduction": "sum", "contact_model": "node"},
-          "area": {"reduction": "sum", "contact_model": "area"}}
+          "area": {"reduction": "sum", "contact_model": "area"},
+          "patch": {"reduction": "sum", "contact_model": "patch"}}
 
 
 def case(device, problem, model, level, cells=64, dt=2e-5, seeds=4, sampler="dense"):
@@ -219,8 +220,9 @@ def cube_rest(device, subdivisions, model) -> dict:
     bld = SceneBuilder(gravity=(0.0, 0.0, -g))
     bld.add_particle(shape, mat, position=(0.0, 0.0, 0.5 * side + 1e-5))
     bld.add_plane((0, 0, 0), (0, 0, 1), mat)
-    dt = bld.suggest_time_step().suggested
-    sim = bld.build(device, dt=dt, features=Features(**MODELS[model]), time_step_check="off")
+    features = Features(**MODELS[model])
+    dt = bld.suggest_time_step(features=features).suggested
+    sim = bld.build(device, dt=dt, features=features, time_step_check="off")
     row = {"problem": "cube_rest", "model": model, "level": subdivisions, "nodes": shape.node_count, "dt": dt}
     try:
         sim.step(int(round(0.5 / dt)))
@@ -279,6 +281,8 @@ def main(argv=None):
     p.add_argument("--samplers", action="store_true", help="only the SDF sampler comparison (own result file)")
     p.add_argument("--problems", default="pair,plane,mesh", help="impact problems to sweep (comma-separated)")
     p.add_argument("--levels", default=None, help="icosphere levels (comma-separated; default 2-6, --quick 2-4)")
+    p.add_argument("--models", default=",".join(MODELS),
+                   help=f"contact models to sweep (comma-separated of {', '.join(MODELS)}; default all)")
     args = p.parse_args(argv)
     args.argv = argv
     quiet_warp()
@@ -287,20 +291,24 @@ def main(argv=None):
     if args.levels:
         levels = [int(k) for k in args.levels.split(",")]
     problems = [k.strip() for k in args.problems.split(",") if k.strip()]
+    models = [k.strip() for k in args.models.split(",") if k.strip()]
+    unknown = [k for k in models if k not in MODELS]
+    if unknown:
+        p.error(f"unknown model(s) {unknown}; choose from {list(MODELS)}")
     if args.static:
         return static_main(dev, levels, args)
     if args.samplers:
         return samplers_main(dev, args)
     rows = []
     for problem in problems:
-        for model in MODELS:
+        for model in models:
             for level in levels:
                 rows.append(case(dev, problem, model, level, seeds=args.seeds))
                 r = rows[-1]
                 print(f"{problem} {model} L{level}: force {r['force_ratio']:.4f} time {r['time_ratio']:.4f} "
                       f"step {r['step_s'] * 1e3:.3f} ms", flush=True)
     fine = levels[-1]
-    if "pair" in problems:
+    if "pair" in problems and "area" in models:
         for cells in ([16, 32] if args.quick else [16, 32, 64, 128]):
             rows.append(case(dev, "pair", "area", fine, cells=cells, seeds=args.seeds))
         for dt in ([4e-5, 1e-5] if args.quick else [8e-5, 4e-5, 2e-5, 1e-5]):
@@ -311,6 +319,8 @@ def main(argv=None):
     name = f"accuracy_{_tag(dev, args.quick)}"
     if problems != ["pair", "plane", "mesh"]:
         name += "_" + "_".join(problems)
+    if models != list(MODELS):
+        name += "_" + "_".join(m.split(" ")[0] for m in models)
     _write(args.out, name, result, markdown(result))
     _plot(result, os.path.join(args.out, f"{name}.png"))
     return result

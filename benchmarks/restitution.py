@@ -25,7 +25,8 @@ R = 0.005  # sphere radius [m]
 #: (Young's modulus [Pa], density [kg/m^3], impact speed [m/s])
 MATERIALS = {"soft-slow": (1e7, 1200.0, 0.5), "stiff-fast": (3e11, 3900.0, 5.0)}
 #: (contact model, reduction) pairs measured
-MODELS = {"node-average": ("node", "average"), "node-sum": ("node", "sum"), "area-sum": ("area", "sum")}
+MODELS = {"node-average": ("node", "average"), "node-sum": ("node", "sum"), "area-sum": ("area", "sum"),
+          "patch": ("patch", "sum")}
 RESTITUTIONS = (0.2, 0.5, 0.8)
 
 
@@ -63,21 +64,26 @@ def main(argv=None) -> int:
     p.add_argument("--device", default="cpu")
     p.add_argument("--levels", default="2,3,4", help="icosphere levels (2: 162 nodes, 3: 642, 4: 2562)")
     p.add_argument("--out", default="benchmarks/results/accuracy")
+    p.add_argument("--models", default=",".join(MODELS), help=f"comma-separated of {', '.join(MODELS)} (default all)")
+    p.add_argument("--restitutions", default=",".join(str(e) for e in RESTITUTIONS), help="input e (comma-separated)")
+    p.add_argument("--dampings", default="node,pair", help="where the dashpot acts: node, pair (comma-separated)")
     args = p.parse_args(argv)
     quiet_warp()
     dev = resolve_device(args.device)
     levels = [int(x) for x in args.levels.split(",")]
     rows = []
     t0 = time.perf_counter()
-    for damping in ("node", "pair"):
-        for model in MODELS:
+    models = [k for k in args.models.split(",") if k]
+    restitutions = tuple(float(e) for e in args.restitutions.split(","))
+    for damping in [k for k in args.dampings.split(",") if k]:
+        for model in models:
             for against in ("pair", "wall"):
                 for material in MATERIALS:
                     for level in levels if material == "soft-slow" else levels[:1]:
                         ratios = [rebound_ratio(level, e, model, against, material, damping, dev)
-                                  for e in RESTITUTIONS]
+                                  for e in restitutions]
                         rows.append({"damping": damping, "model": model, "against": against, "material": material,
-                                     "nodes": 10 * 4**level + 2, "e_in": list(RESTITUTIONS), "e_out": ratios})
+                                     "nodes": 10 * 4**level + 2, "e_in": list(restitutions), "e_out": ratios})
                         print(rows[-1], flush=True)
     result = {"command": "python -m benchmarks.restitution " + " ".join(sys.argv[1:] if argv is None else argv),
               "device": dev.alias, "wall_time_s": time.perf_counter() - t0, "rows": rows}
@@ -89,12 +95,14 @@ def main(argv=None) -> int:
     result["warp"] = wp.__version__
     os.makedirs(args.out, exist_ok=True)
     tag = "cuda" if dev.is_cuda else "cpu"
+    if models != list(MODELS):
+        tag += "_" + "_".join(models)
     with open(os.path.join(args.out, f"restitution_{tag}.json"), "w") as f:
         json.dump(result, f, indent=1)
     lines = [f"Rebound ratio against input e ({result['command']}; {result['platform']['cpu']}, "
              f"{result['platform']['cpu_count']} cores, Warp {result['warp']}; worst |e_out - e| in the last column)",
-             "", "| damping | model | against | impact | nodes | " + " | ".join(f"e = {e}" for e in RESTITUTIONS)
-             + " | worst error |", "|---|---|---|---|---|" + "---|" * (len(RESTITUTIONS) + 1)]
+             "", "| damping | model | against | impact | nodes | " + " | ".join(f"e = {e}" for e in restitutions)
+             + " | worst error |", "|---|---|---|---|---|" + "---|" * (len(restitutions) + 1)]
     for r in rows:
         worst = max(abs(o - e) for o, e in zip(r["e_out"], r["e_in"]))
         lines.append(f"| {r['damping']} | {r['model']} | {r['against']} | {r['material']} | {r['nodes']} | "

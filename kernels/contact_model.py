@@ -22,24 +22,43 @@ wp.set_module_options({"enable_backward": False})
 _CACHE = {}
 
 
-def make_contact_force(damping: bool, friction: bool, area: bool = False, no_tension: bool = False):
+#: The patch model's modulus factor: ``kappa E* V / sqrt(A)`` is Hertz's force for a paraboloidal
+#: contact, whose overlap volume is V = pi R* d^2 over a patch A = 2 pi R* d: kappa = 8 / (3 sqrt(2 pi)).
+PATCH_KAPPA = wp.constant(8.0 / (3.0 * (2.0 * 3.141592653589793) ** 0.5))
+
+MODELS = ("node", "area", "patch")
+
+
+def _model(model) -> str:
+    value = getattr(model, "value", model)
+    if value not in MODELS:
+        raise ValueError(f"contact model must be one of {MODELS}, got {model!r}")
+    return value
+
+
+def make_contact_force(damping: bool, friction: bool, model: str = "node", no_tension: bool = False):
     """Return a ``@wp.func`` computing the force on the node body at one contact point.
 
     With ``no_tension`` the normal force is never negative (the dashpot does not pull a separating
     contact point back; the spring law's scenes), otherwise it is eq. 13-15 as the paper writes them.
 
-    With ``area`` the elastic term is the local pressure ``E* sqrt(d) / (pi sqrt(R*))`` times the
-    node's area weight (passed as ``area_weight``), and the damping a dashpot of the node's own
-    stiffness ``d F_el / d d`` (its restitution is not calibrated to e).
+    ``model``: ``"node"`` (Hertz of the bounding radii at every point), ``"area"`` (the local pressure
+    ``E* sqrt(d) / (pi sqrt(R*))`` times the node's area weight ``area_weight``, with a dashpot of the
+    node's own stiffness ``d F_el / d d``, not calibrated to e) or ``"patch"`` (``area_weight * d``: the
+    pair reduction multiplies the pair's sum by ``kappa E* / sqrt(A)``, which a point cannot know; its
+    damping is the pair dashpot's, so ``damping`` must be False with it).
 
     The returned function has signature
     ``(depth, normal, elastic_scale, area_weight, v_rel, e_star, r_star, m_star, beta, mu, v_eps) -> wp.vec3``
     where ``normal`` is the unit normal from the SDF body A to the node body B (outward of A),
-    ``elastic_scale`` multiplies the Hertz term (|grad SDF| for the potential-consistent normal
+    ``elastic_scale`` multiplies the elastic term (|grad SDF| for the potential-consistent normal
     force, 1 for the paper's), ``v_rel = v_B - v_A`` at the contact point, and the result is the
-    force [N] on B (A receives its negative).
+    force [N] on B (A receives its negative; under the patch model, before the pair's factor).
     """
-    key = (bool(damping), bool(friction), bool(area), bool(no_tension))
+    model = _model(model)
+    if model == "patch" and damping:
+        raise ValueError("the patch model's damping is the pair dashpot (normal_damping='pair')")
+    key = (bool(damping), bool(friction), model, bool(no_tension))
     if key in _CACHE:
         return _CACHE[key]
 
@@ -58,12 +77,15 @@ def make_contact_force(damping: bool, friction: bool, area: bool = False, no_ten
         v_eps: float,
     ) -> wp.vec3:
         v_n = wp.dot(v_rel, normal)
-        if wp.static(area):
+        f_n = float(0.0)
+        if wp.static(model == "patch"):
+            f_n = elastic_scale * area_weight * depth
+        if wp.static(model == "area"):
             f_n = elastic_scale * area_weight * e_star * wp.sqrt(depth / r_star) / wp.pi
             if wp.static(damping):
                 k_node = 0.5 * area_weight * e_star / (wp.pi * wp.sqrt(r_star * depth))
                 f_n = f_n - beta * wp.sqrt(5.0 * m_star * k_node) * v_n
-        else:
+        if wp.static(model == "node"):
             k_n = (4.0 / 3.0) * e_star * wp.sqrt(r_star * depth)
             f_n = elastic_scale * k_n * depth
             if wp.static(damping):
@@ -100,38 +122,46 @@ def pressure_energy(depth: float, e_star: float, r_star: float, area_weight: flo
 _ENERGY_CACHE = {}
 
 
-def make_contact_energy(area: bool):
+def make_contact_energy(model: str):
     """``@wp.func (depth, e_star, r_star, area_weight) -> float``: the elastic energy of one contact
-    point for the chosen contact model (Hertz per node, or the area model's pressure)."""
-    if area in _ENERGY_CACHE:
-        return _ENERGY_CACHE[area]
+    point for the chosen contact model (Hertz per node, the area model's pressure, or the patch
+    model's ``area_weight d^2 / 2``, which the pair's factor ``kappa E* / sqrt(A)`` scales)."""
+    model = _model(model)
+    if model in _ENERGY_CACHE:
+        return _ENERGY_CACHE[model]
 
     @wp.func
     def contact_energy(depth: float, e_star: float, r_star: float, area_weight: float) -> float:
-        if wp.static(area):
+        if wp.static(model == "patch"):
+            return 0.5 * area_weight * depth * depth
+        if wp.static(model == "area"):
             return pressure_energy(depth, e_star, r_star, area_weight)
         return hertz_energy(depth, e_star, r_star)
 
-    _ENERGY_CACHE[area] = contact_energy
+    _ENERGY_CACHE[model] = contact_energy
     return contact_energy
 
 
 _ELASTIC_CACHE = {}
 
 
-def make_contact_elastic(area: bool):
+def make_contact_elastic(model: str):
     """``@wp.func (depth, elastic_scale, area_weight, e_star, r_star) -> float``: the elastic part of a
-    contact point's normal force [N] (the spring law weights the pair's normal and contact point by it)."""
-    if area in _ELASTIC_CACHE:
-        return _ELASTIC_CACHE[area]
+    contact point's normal force [N] (the spring law weights the pair's normal and contact point by it;
+    under the patch model before the pair's factor, so its sum is the sampled overlap volume [m^3])."""
+    model = _model(model)
+    if model in _ELASTIC_CACHE:
+        return _ELASTIC_CACHE[model]
 
     @wp.func
     def contact_elastic(depth: float, elastic_scale: float, area_weight: float, e_star: float, r_star: float) -> float:
-        if wp.static(area):
+        if wp.static(model == "patch"):
+            return elastic_scale * area_weight * depth
+        if wp.static(model == "area"):
             return elastic_scale * area_weight * e_star * wp.sqrt(depth / r_star) / wp.pi
         return elastic_scale * (4.0 / 3.0) * e_star * wp.sqrt(r_star * depth) * depth
 
-    _ELASTIC_CACHE[area] = contact_elastic
+    _ELASTIC_CACHE[model] = contact_elastic
     return contact_elastic
 
 
@@ -178,42 +208,127 @@ REVERSED_COSINE = 0.1
 _STIFFNESS_CACHE = {}
 
 
-def make_contact_stiffness(area: bool):
+def make_contact_stiffness(model: str):
     """``@wp.func (depth, elastic_scale, area_weight, e_star, r_star) -> float``: d F_el / d d of one
-    contact point [N/m] (the pair dashpot sums them into the pair's stiffness)."""
-    if area in _STIFFNESS_CACHE:
-        return _STIFFNESS_CACHE[area]
+    contact point [N/m] (the pair dashpot sums them into the pair's stiffness). Under the patch model
+    the point's area ``area_weight`` [m^2]: its sum is the pair's patch area A, and A times the pair's
+    factor ``kappa E* / sqrt(A)`` its stiffness at a fixed set of touching points."""
+    model = _model(model)
+    if model in _STIFFNESS_CACHE:
+        return _STIFFNESS_CACHE[model]
 
     @wp.func
     def contact_stiffness(depth: float, elastic_scale: float, area_weight: float, e_star: float,
                           r_star: float) -> float:
-        if wp.static(area):
+        if wp.static(model == "patch"):
+            return area_weight
+        if wp.static(model == "area"):
             return elastic_scale * area_weight * e_star / (2.0 * wp.pi * wp.sqrt(r_star * depth))
         return elastic_scale * 2.0 * e_star * wp.sqrt(r_star * depth)
 
-    _STIFFNESS_CACHE[area] = contact_stiffness
+    _STIFFNESS_CACHE[model] = contact_stiffness
     return contact_stiffness
 
 
 @wp.func
+def patch_reach(node_area: float) -> float:
+    """Half the width [m] of a point's cell (a square of the point's full area ``node_area`` [m^2]): how
+    far outside the other body a point's cell may already reach into it."""
+    return 0.5 * wp.sqrt(node_area)
+
+
+@wp.func
+def patch_fraction(depth: float, reach: float, normal_a: wp.vec3, normal_b: wp.vec3) -> float:
+    """The share of a point's cell inside the other body (0 to 1): it weights the point's area in the
+    patch area A and in the overlap volume V.
+
+    Across a cell of half-width ``reach`` the gap changes at the slope of the two surfaces' angle,
+    ``|normal_a x normal_b|`` (normal_a: the other body's outward normal; normal_b: the point's own surface
+    normal), so a point at ``depth`` [m] (negative: outside) has ``1/2 + depth / (2 ramp)`` of its cell
+    inside, ramp = reach * slope: the patch area then grows continuously as points enter, instead of by
+    a whole cell (which made the force jump), and stays a step where flat faces meet (slope 0). A point
+    on an edge (its normal between two faces') counts half its cell, the half on the face in contact."""
+    ramp = reach * wp.length(wp.cross(normal_a, normal_b))
+    if depth >= ramp:
+        return 1.0
+    if depth <= -ramp:
+        return 0.0
+    return 0.5 + 0.5 * depth / ramp
+
+
+#: How a pair's contact points combine (the ``rule`` argument of the pair functions).
+RULE_SUM = wp.constant(0)
+RULE_AVERAGE = wp.constant(1)
+RULE_PATCH = wp.constant(2)
+
+
+def pair_rule(features) -> int:
+    """The ``rule`` constant of a resolved :class:`~sdfdem.Features` (patch, averaging or summing)."""
+    if features.patch:
+        return 2
+    return 1 if features.reduction.value == "average" else 0
+
+
+@wp.func
+def pair_scale(rule: int, count: int, area: float, e_star: float) -> float:
+    """Factor on a pair's summed point forces: 1 summed, 1/count averaged (eq. 20), and under the patch
+    model ``kappa E* / sqrt(A)`` with A [m^2] the patch area (the points' stiffness sum)."""
+    if rule == RULE_AVERAGE:
+        return 1.0 / float(count)
+    if rule == RULE_PATCH:
+        if area <= 0.0:
+            return 0.0
+        return PATCH_KAPPA * e_star / wp.sqrt(area)
+    return 1.0
+
+
+@wp.func
+def pair_exponent(rule: int, f_el: float, k_el: float, depth: float) -> float:
+    """The exponent n of the pair's force-overlap law F ~ d^n (d its deepest point's depth [m]).
+
+    Averaging: 1.5 (a mean of Hertz points grows as d^(3/2) on flat and curved surfaces alike).
+    Summing: n = k d / F from the points' summed stiffness k. Patch: with phi = V / (A d) (1 on a flat
+    face, 1/2 on a paraboloid, m / (m + 2) on a profile d - c r^m) the force kappa E* V / sqrt(A) grows
+    as d^n with n = (1 + 1 / phi) / 2, and k d / F = 1 / phi there."""
+    if rule == RULE_AVERAGE or f_el <= 0.0 or depth <= 0.0:
+        return 1.5
+    n = k_el * depth / f_el
+    if rule == RULE_PATCH:
+        n = 0.5 * (1.0 + n)
+    return n
+
+
+@wp.func
 def pair_dashpot(zeta_table: wp.array(dtype=float), table_start: int, exponent_count: int, exponent_first: float,
-                 exponent_step: float, f_el: float, k_el: float, depth: float, average: int, m_star: float) -> float:
+                 exponent_step: float, f_el: float, k_el: float, depth: float, rule: int, m_star: float) -> float:
     """The pair dashpot's coefficient [N s/m], ``2 zeta(n) sqrt(m* k)``.
 
-    The pair's force exponent n = k d / F (1.5 under averaging, whose mean of Hertz points grows as
-    d^(3/2) on flat and curved surfaces alike), clamped to the table; its stiffness k = n F / d
-    (``f_el``, ``k_el``: the pair's elastic force and summed point stiffness as the reduction applies
-    them; ``depth``: its deepest point's)."""
+    The pair's force exponent n (:func:`pair_exponent`), clamped to the table; its stiffness k = n F / d
+    (``f_el``, ``k_el``: the pair's elastic force and summed point stiffness as the rule scales them;
+    ``depth``: its deepest point's)."""
     if f_el <= 0.0 or depth <= 0.0:
         return 0.0
-    n = 1.5
-    if average == 0:
-        n = wp.clamp(k_el * depth / f_el, exponent_first, exponent_first + exponent_step * float(exponent_count - 1))
+    n = wp.clamp(pair_exponent(rule, f_el, k_el, depth), exponent_first,
+                 exponent_first + exponent_step * float(exponent_count - 1))
     u = (n - exponent_first) / exponent_step
     k = wp.min(int(u), exponent_count - 2)
     w = u - float(k)
     zeta = (1.0 - w) * zeta_table[table_start + k] + w * zeta_table[table_start + k + 1]
     return 2.0 * zeta * wp.sqrt(m_star * n * f_el / depth)
+
+
+@wp.func
+def pair_normal_stiffness(rule: int, f_el: float, k_el: float, depth: float, e_star: float, r_star: float) -> float:
+    """The pair's normal stiffness dF/dd [N/m] that the spring law's tangential and rolling stiffnesses
+    follow: under the node rules Hertz's ``2 E* sqrt(R* d_H)`` at the Hertz depth d_H that carries the
+    elastic force ``f_el``; under the patch model ``n F / d`` of the pair's own law (no bounding radius)."""
+    if f_el <= 0.0:
+        return 0.0
+    if rule == RULE_PATCH:
+        if depth <= 0.0:
+            return 0.0
+        return wp.clamp(pair_exponent(rule, f_el, k_el, depth), 1.0, 2.0) * f_el / depth
+    return 2.0 * e_star * wp.sqrt(r_star * hertz_depth(f_el, e_star, r_star))
 
 
 @wp.func
@@ -232,17 +347,18 @@ def make_pair_law(damping: bool, rolling: bool):
     """``@wp.func`` of the spring law for one contacting pair: the tangential spring and the rolling
     moment, once per pair (its contact points gave the normal force, dashpots included).
 
-    Signature ``(spring, moment, normal, v_rel, w_rel, f_normal, f_el, patch_r2, e_star, g_star, r_star,
+    Signature ``(spring, moment, normal, v_rel, w_rel, f_normal, f_el, k_n, patch_r2, e_star, g_star, r_star,
     m_star, i_star, beta, mu, mu_r, dt) -> PairTangential``: ``spring`` and ``moment`` (its rolling
     part in the tangent plane, its twisting part along the normal) are the pair's history, ``normal``
     its unit normal (towards the second body), ``v_rel`` the velocity of
     the second body relative to the first at the contact point, ``w_rel`` the angular velocity of
     the first relative to the second, ``f_normal`` the pair's normal force (along ``normal``) and
-    ``f_el`` the size of its elastic part [N], ``patch_r2`` the mean square distance [m^2] of its
+    ``f_el`` the size of its elastic part [N], ``k_n`` its normal stiffness [N/m]
+    (:func:`pair_normal_stiffness`), ``patch_r2`` the mean square distance [m^2] of its
     contact points from its contact point (elastic weights), ``i_star`` its rolling inertia [kg m^2].
 
-    With d the Hertz depth that carries ``f_el`` (the pair's own stiffness, whatever its shape):
-    - tangential spring with Mindlin's no-slip stiffness ``k_t = 8 G* sqrt(R* d)``: its force is
+    - tangential spring with Mindlin's no-slip stiffness ``k_t = 4 (G* / E*) k_n`` (``8 G* a`` for a
+      contact of radius a, whose normal stiffness is ``2 E* a``): its force is
       kept, turned into the current tangent plane and advanced by ``-k_t v_t dt`` (incremental, so
       a stiffness that changes with the load does no work); while it exceeds ``mu F_n`` the
       contact slides: the spring is truncated to the Coulomb force and no dashpot acts (LIGGGHTS'
@@ -252,9 +368,10 @@ def make_pair_law(damping: bool, rolling: bool):
       ``k_t <r^2>`` (the tangential stiffness spread over the contact points) capped at
       ``mu F_n sqrt(<r^2>)``, with the dashpot ``c_t <r^2>`` while it sticks (a flat face resting
       on a wall does not spin freely; a point contact has <r^2> -> 0 and no twist resistance);
-    - rolling (EPSD2): ``k_r = 2.25 k_n mu_r^2 R*^2``, the moment advanced by ``-k_r w_r dt`` (w_r: the
-      relative rotation about axes in the tangent plane) and capped at ``mu_r R* F_n``; below the cap
-      a dashpot ``2 ROLLING_DAMPING_RATIO sqrt(k_r I*)`` damps the rocking, the sum within the cap.
+    - rolling (EPSD2): ``k_r = 2.25 k_n mu_r^2 R*^2`` (R* of the bounding radii), the moment advanced
+      by ``-k_r w_r dt`` (w_r: the relative rotation about axes in the tangent plane) and capped at
+      ``mu_r R* F_n``; below the cap a dashpot ``2 ROLLING_DAMPING_RATIO sqrt(k_r I*)`` damps the
+      rocking, the sum within the cap.
     """
     key = (bool(damping), bool(rolling))
     if key in _PAIR_LAW_CACHE:
@@ -269,6 +386,7 @@ def make_pair_law(damping: bool, rolling: bool):
         w_rel: wp.vec3,
         f_normal: float,
         f_el: float,
+        k_n: float,
         patch_r2: float,
         e_star: float,
         g_star: float,
@@ -287,11 +405,9 @@ def make_pair_law(damping: bool, rolling: bool):
         out.rolling = wp.vec3(0.0)
         if f_el <= 0.0:
             return out
-        depth = hertz_depth(f_el, e_star, r_star)
-        root = wp.sqrt(r_star * depth)
         v_t = v_rel - wp.dot(v_rel, normal) * normal
         f_n = wp.max(f_normal, 0.0)
-        k_t = 8.0 * g_star * root
+        k_t = 4.0 * (g_star / e_star) * k_n
         c_t = float(0.0)
         if wp.static(damping):
             c_t = 2.0 * wp.sqrt(5.0 / 6.0) * beta * wp.sqrt(k_t * m_star)
@@ -323,7 +439,7 @@ def make_pair_law(damping: bool, rolling: bool):
         out.moment = twist_moment * normal
         out.rolling = twist * normal
         if wp.static(rolling):
-            k_r = 2.25 * (2.0 * e_star * root) * mu_r * mu_r * r_star * r_star
+            k_r = 2.25 * k_n * mu_r * mu_r * r_star * r_star
             w_r = w_rel - wp.dot(w_rel, normal) * normal
             rolling_old = moment_history - wp.dot(moment_history, normal) * normal
             m_r = rolling_old - (k_r * dt) * w_r

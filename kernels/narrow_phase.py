@@ -26,6 +26,8 @@ from .contact_model import (
     make_contact_energy,
     make_contact_force,
     make_contact_stiffness,
+    patch_fraction,
+    patch_reach,
 )
 from .pipeline import module_options
 from .sdf import SdfSample, sdf_sample, sdf_sample_texture, sdf_sample_volume
@@ -50,21 +52,24 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
 
     ``features.sampler`` picks how the SDF is read ("dense", "volume", "texture"; see ``SdfSampler``).
 
-    With the area contact model each node presses with the Hertz-consistent pressure over half its area (the other
-    half comes from the other direction of the two-way sampling); see ``ContactModel.AREA``.
+    Under the area and patch contact models each node presses over half its area (the other half comes from
+    the other direction of the two-way sampling); see ``ContactModel.AREA`` and ``ContactModel.PATCH`` (whose
+    points' sums the pair reduction scales by the pair's ``kappa E* / sqrt(A)``).
     """
     f = features
     rotation, track_energy, track_depth, sampler = f.rotation, f.track_energy, f.track_max_depth, f.sampler.value
     potential_normal = f.normal_force.value == "potential"
-    area = f.contact_model.value == "area"
+    model = f.contact_model.value
+    weighted = model in ("area", "patch")  # the points carry their area
+    patch = model == "patch"
     spring = f.spring  # the tangential law acts per pair (pair_reduce): the nodes give the normal force
     sums = f.pair_sums  # the pair's elastic force, normal, contact point and stiffness, for the pair laws
     pair_damping = f.pair_damping
-    contact_force = make_contact_force(f.damping and not f.pair_damping, f.friction and not spring, area,
+    contact_force = make_contact_force(f.damping and not f.pair_damping, f.friction and not spring, model,
                                        no_tension=spring)
-    contact_energy = make_contact_energy(area)
-    contact_elastic = make_contact_elastic(area)
-    contact_stiffness = make_contact_stiffness(area)
+    contact_energy = make_contact_energy(model)
+    contact_elastic = make_contact_elastic(model)
+    contact_stiffness = make_contact_stiffness(model)
     chunk = int(nodes_per_item)
 
     @wp.kernel(enable_backward=False, module="unique", module_options=module_options(deterministic))
@@ -193,20 +198,41 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                     s = sdf_sample_volume(shape_sdf_volume[shape_a], sdf_dims, sdf_origin, sdf_dx, p_a)
                 if wp.static(sampler == "texture"):
                     s = sdf_sample_texture(shape_sdf_texture[shape_a], sdf_dims, sdf_origin, sdf_dx, p_a)
-                if s.inside_grid == 0 or s.value >= 0.0:
-                    continue
-                grad_len = wp.length(s.gradient)
-                if grad_len == 0.0:
+                if s.inside_grid == 0:
                     continue
                 depth = -s.value
                 if wp.static(scaled):
                     depth = depth * s_a
+                area_weight = float(0.0)
+                reach = float(0.0)  # the patch model also takes points whose cell reaches into A
+                if wp.static(weighted):
+                    area_weight = node_area[nodes_b + node]
+                    if wp.static(scaled):
+                        area_weight = area_weight * s_b * s_b
+                    if wp.static(patch):
+                        reach = patch_reach(area_weight)
+                    area_weight = 0.5 * area_weight  # each direction of the two-way sampling carries half
+                if depth <= -reach:
+                    continue
+                grad_len = wp.length(s.gradient)
+                if grad_len == 0.0:
+                    continue
                 normal = wp.quat_rotate(q_a, s.gradient / grad_len)
-                depth_max = wp.max(depth_max, depth)
-                if wp.dot(normal, wp.quat_rotate(q_b, node_normal[nodes_b + node])) > REVERSED_COSINE:
-                    # the force pushes B's node out of B: past A's medial axis, the contact pulls
-                    reversed_count = reversed_count + 1
-                    reversed_deepest = wp.max(reversed_deepest, depth)
+                normal_b = wp.quat_rotate(q_b, node_normal[nodes_b + node])
+                fraction = float(1.0)
+                if wp.static(patch):
+                    fraction = patch_fraction(depth, reach, normal, normal_b)
+                    if fraction == 0.0:
+                        continue
+                    area_weight = fraction * area_weight  # the share of the cell in contact
+                if depth > 0.0:
+                    depth_max = wp.max(depth_max, depth)
+                    if wp.dot(normal, normal_b) > REVERSED_COSINE:
+                        # the force pushes B's node out of B: past A's medial axis, the contact pulls
+                        reversed_count = reversed_count + 1
+                        reversed_deepest = wp.max(reversed_deepest, depth)
+                    count = count + 1
+                depth = wp.max(depth, 0.0)  # a patch point outside A adds its area only
                 arm_a = rel + (0.5 * depth) * normal  # contact point x_c - x_a (eq. 9)
                 arm_b = arm_a - d_ab  # x_c - x_b
                 v_rel = particle_velocity_in[b] - particle_velocity_in[a]
@@ -225,7 +251,7 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                 if wp.static(potential_normal):
                     elastic_scale = grad_len
                 area_weight = float(0.0)
-                if wp.static(area):
+                if wp.static(weighted):
                     area_weight = 0.5 * node_area[nodes_b + node]
                     if wp.static(scaled):
                         area_weight = area_weight * s_b * s_b
@@ -262,8 +288,7 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                     wn_sum = wn_sum + w * normal
                     wx_sum = wx_sum + w * arm_a
                     wr2_sum = wr2_sum + w * wp.dot(arm_a, arm_a)
-                count = count + 1
-            if count == 0:
+            if count == 0 and k_sum == 0.0:
                 continue
             wp.atomic_max(pair_depth_out, p, depth_max)
             if reversed_count > 0:

@@ -22,7 +22,7 @@ import functools
 import warp as wp
 
 from ..restitution import EXPONENT_STEP, EXPONENTS
-from .contact_model import make_pair_law, no_pull_factor, pair_dashpot
+from .contact_model import make_pair_law, no_pull_factor, pair_dashpot, pair_normal_stiffness, pair_rule, pair_scale
 from .pipeline import module_options
 
 wp.set_module_options({"enable_backward": False})
@@ -31,7 +31,7 @@ wp.set_module_options({"enable_backward": False})
 @functools.cache
 def make_pair_reduce_kernel(features, deterministic: bool = False):
     """Pair-reduction kernel for the chosen rule and features (a resolved :class:`~sdfdem.Features`)."""
-    average = features.reduction.value == "average"
+    rule = pair_rule(features)
     rotation, track_energy = features.rotation, features.track_energy
     spring, rolling = features.spring, bool(features.rolling)
     sums, pair_damping = features.pair_sums, features.pair_damping
@@ -93,10 +93,13 @@ def make_pair_reduce_kernel(features, deterministic: bool = False):
                     pair_spring[p] = wp.vec3(0.0)
                     pair_rolling[p] = wp.vec3(0.0)
                 continue
-            scale = float(1.0)
-            if wp.static(average):
-                scale = 1.0 / float(count)
             j = partner_in[p]
+            mat = particle_material[i] * material_count + particle_material[j]
+            e_star = material_pair_e_star[mat]
+            k_points = float(0.0)
+            if wp.static(sums):
+                k_points = pair_stiffness_in[p]
+            scale = pair_scale(wp.static(rule), count, k_points, e_star)
             f = scale * pair_force_in[p]
             t_i = scale * pair_torque_i_in[p]
             t_j = scale * pair_torque_j_in[p]
@@ -106,7 +109,6 @@ def make_pair_reduce_kernel(features, deterministic: bool = False):
             arm_j = wp.vec3(0.0)
             v_rel = wp.vec3(0.0)
             w_rel = wp.vec3(0.0)
-            mat = particle_material[i] * material_count + particle_material[j]
             m_i = particle_mass[i]
             m_j = particle_mass[j]
             if wp.static(sums):
@@ -122,8 +124,8 @@ def make_pair_reduce_kernel(features, deterministic: bool = False):
                     w_rel = w_i - w_j
             if wp.static(pair_damping):  # the pair's dashpot, calibrated to e, spread over its points
                 c_d = pair_dashpot(material_pair_zeta, mat * exponent_count, exponent_count, exponent_first,
-                                   exponent_step, scale * w_sum, scale * pair_stiffness_in[p], pair_depth_in[p],
-                                   wp.static(1 if average else 0), m_i * m_j / (m_i + m_j))
+                                   exponent_step, scale * w_sum, scale * k_points, pair_depth_in[p],
+                                   wp.static(rule), m_i * m_j / (m_i + m_j))
                 per_stiffness = -c_d / pair_stiffness_in[p]
                 f_d = per_stiffness * pair_damp_force_in[p]
                 keep = per_stiffness * no_pull_factor(wp.dot(f_d, normal), wp.dot(f, normal))
@@ -138,9 +140,12 @@ def make_pair_reduce_kernel(features, deterministic: bool = False):
                 # rolling inertia: the two bodies about their contact points, as spheres of the bounding radii
                 i_i = 1.4 * m_i * r_i * r_i
                 i_j = 1.4 * m_j * r_j * r_j
+                r_star = r_i * r_j / (r_i + r_j)
+                k_n = pair_normal_stiffness(wp.static(rule), scale * w_sum, scale * k_points, pair_depth_in[p], e_star,
+                                            r_star)
                 out = pair_law(pair_spring[p], pair_rolling[p], normal, v_rel, w_rel, wp.dot(f, normal),
-                               scale * w_sum, patch_r2, material_pair_e_star[mat], material_pair_g_star[mat],
-                               r_i * r_j / (r_i + r_j), m_i * m_j / (m_i + m_j), i_i * i_j / (i_i + i_j),
+                               scale * w_sum, k_n, patch_r2, e_star, material_pair_g_star[mat], r_star,
+                               m_i * m_j / (m_i + m_j), i_i * i_j / (i_i + i_j),
                                material_pair_damping[mat], material_pair_friction[mat], material_pair_rolling[mat],
                                dt)
                 pair_spring[p] = out.spring

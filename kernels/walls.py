@@ -21,10 +21,11 @@ is the particle's there minus the wall's (``v_pivot + spin x (x_c - pivot)``). O
 the lanes share the particle's nodes and their sums are reduced across the block (``wp.tile_sum``,
 a fixed order, so runs repeat bit for bit). On the CPU a block is one thread, which runs the nodes
 in order. The contact points of one (particle, wall) pair are averaged or summed like particle
-pairs (eq. 20) and added to the particle; the force and the torque (about the wall's pivot) on
-each wall are accumulated for reporting (a floor's load, a drum's torque). Planes and boxes are
-tested with the particles' nodes only: a box edge can press into a particle between its nodes by up
-to about the node spacing before a node meets the box.
+pairs (eq. 20), or scaled by the patch model's factor, with the same functions as the pair reduction
+(``pair_scale``, ``pair_dashpot``, ``pair_normal_stiffness``), and added to the particle; the force and
+the torque (about the wall's pivot) on each wall are accumulated for reporting (a floor's load, a
+drum's torque). Planes and boxes are tested with the particles' nodes only: a box edge can press
+into a particle between its nodes by up to about the node spacing before a node meets the box.
 
 Why a block per particle: a hopper has ~1600 particles of 162 nodes; one thread per particle left
 the GPU nearly empty and made the walls the slowest stage of its step (``benchmarks.hopper_profile``).
@@ -47,6 +48,11 @@ from .contact_model import (
     make_pair_law,
     no_pull_factor,
     pair_dashpot,
+    pair_normal_stiffness,
+    pair_rule,
+    pair_scale,
+    patch_fraction,
+    patch_reach,
 )
 from .pipeline import module_options
 from .sdf import sdf_sample
@@ -233,29 +239,35 @@ class WallSums:
 
 
 def make_add_point(features):
-    """``@wp.func (sums, depth, n, arm, v_rel, area_weight, e_star, r, m, beta, mu, v_eps) -> WallSums``:
+    """``@wp.func (sums, depth, n, arm, v_rel, area_weight, fraction, e_star, r, m, beta, mu, v_eps) -> WallSums``:
     the sums with one more contact point of depth ``depth`` whose force pushes the particle along ``n``
     (``arm``: contact point - particle centre; ``v_rel``: particle velocity relative to the wall's
-    there)."""
+    there; ``fraction``: the share of its cell in contact, :func:`~.contact_model.patch_fraction`, 1 but
+    under the patch model, where a point outside (depth <= 0) adds its share of the patch area only)."""
     f = features
     track_energy, pair_damping, sums = f.track_energy, f.pair_damping, f.pair_sums
-    deepest = f.track_max_depth or pair_damping
-    area = f.contact_model.value == "area"
-    contact_force = make_contact_force(f.damping and not pair_damping, f.friction and not f.spring, area,
+    deepest = f.track_max_depth or pair_damping or f.patch
+    model = f.contact_model.value
+    contact_force = make_contact_force(f.damping and not pair_damping, f.friction and not f.spring, model,
                                        no_tension=f.spring)
-    contact_energy = make_contact_energy(area)
-    contact_elastic = make_contact_elastic(area)
-    contact_stiffness = make_contact_stiffness(area)
+    contact_energy = make_contact_energy(model)
+    contact_elastic = make_contact_elastic(model)
+    contact_stiffness = make_contact_stiffness(model)
 
     @wp.func
-    def add_point(acc: WallSums, depth: float, n: wp.vec3, arm: wp.vec3, v_rel: wp.vec3, area_weight: float,
-                  e_star: float, r: float, m_i: float, beta: float, mu: float, friction_speed: float) -> WallSums:
+    def add_point(acc: WallSums, depth_signed: float, n: wp.vec3, arm: wp.vec3, v_rel: wp.vec3, area_weight: float,
+                  fraction: float, e_star: float, r: float, m_i: float, beta: float, mu: float,
+                  friction_speed: float) -> WallSums:
         out = WallSums()
         out.force = acc.force
         out.torque = acc.torque
         out.energy = acc.energy
         out.depth_max = acc.depth_max
-        out.count = acc.count + 1
+        out.count = acc.count
+        if depth_signed > 0.0:
+            out.count = acc.count + 1
+        depth = wp.max(depth_signed, 0.0)
+        weight = fraction * area_weight  # the share of the point's cell in contact (patch model)
         out.elastic = acc.elastic
         out.weighted_normal = acc.weighted_normal
         out.weighted_arm = acc.weighted_arm
@@ -263,25 +275,25 @@ def make_add_point(features):
         out.stiffness = acc.stiffness
         out.damp_force = acc.damp_force
         out.damp_torque = acc.damp_torque
-        force = contact_force(depth, n, 1.0, area_weight, v_rel, e_star, r, m_i, beta, mu, friction_speed)
+        force = contact_force(depth, n, 1.0, weight, v_rel, e_star, r, m_i, beta, mu, friction_speed)
         out.force = out.force + force
         out.torque = out.torque + wp.cross(arm, force)
         if wp.static(track_energy):
-            out.energy = out.energy + contact_energy(depth, e_star, r, area_weight)
+            out.energy = out.energy + contact_energy(depth, e_star, r, weight)
         if wp.static(deepest):
             out.depth_max = wp.max(out.depth_max, depth)
         if wp.static(sums):
-            k_node = contact_stiffness(depth, 1.0, area_weight, e_star, r)
+            k_node = contact_stiffness(depth, 1.0, weight, e_star, r)
             out.stiffness = out.stiffness + k_node
             if wp.static(pair_damping):  # the contact's dashpot spread over the points by their stiffness
                 g = (k_node * wp.dot(v_rel, n)) * n
                 out.damp_force = out.damp_force + g
                 out.damp_torque = out.damp_torque + wp.cross(arm, g)
-            weight = contact_elastic(depth, 1.0, area_weight, e_star, r)
-            out.elastic = out.elastic + weight
-            out.weighted_normal = out.weighted_normal + weight * n
-            out.weighted_arm = out.weighted_arm + weight * arm
-            out.weighted_r2 = out.weighted_r2 + weight * wp.dot(arm, arm)
+            w_el = contact_elastic(depth, 1.0, weight, e_star, r)
+            out.elastic = out.elastic + w_el
+            out.weighted_normal = out.weighted_normal + w_el * n
+            out.weighted_arm = out.weighted_arm + w_el * arm
+            out.weighted_r2 = out.weighted_r2 + w_el * wp.dot(arm, arm)
         return out
 
     return add_point
@@ -306,11 +318,12 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
     updates per wall touched)."""
     f = features
     rotation, track_energy, track_depth = f.rotation, f.track_energy, f.track_max_depth
-    average = f.reduction.value == "average"
-    area = f.contact_model.value == "area"
+    rule = pair_rule(f)
+    weighted = f.contact_model.value in ("area", "patch")  # the points carry their area
+    patch = f.patch
     spring, rolling = f.spring, bool(f.rolling)
     sums, pair_damping = f.pair_sums, f.pair_damping
-    deepest = track_depth or pair_damping
+    deepest = track_depth or pair_damping or f.patch
     add_point = make_add_point(f)
     exponent_count, exponent_first, exponent_step = len(EXPONENTS), float(EXPONENTS[0]), EXPONENT_STEP
     pair_law = make_pair_law(f.damping, rolling)
@@ -327,6 +340,7 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
         shape_node_count: wp.array(dtype=int),
         node_position: wp.array(dtype=wp.vec3),
         node_area: wp.array(dtype=float),
+        node_normal: wp.array(dtype=wp.vec3),
         particle_shape: wp.array(dtype=int),
         particle_material: wp.array(dtype=int),
         particle_radius: wp.array(dtype=float),
@@ -452,32 +466,43 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                 depth = float(0.0)
                 n = wall_normal[w]
                 area_weight = float(0.0)
-                if wp.static(area):
+                if wp.static(weighted):
                     area_weight = node_area[first + k]  # one-way for planes and boxes: all of the node's area
                     if wp.static(scaled):
                         area_weight = area_weight * s_i * s_i
+                cell_reach = float(0.0)  # the patch model also takes points whose cell reaches into the wall
+                if wp.static(patch):
+                    cell_reach = patch_reach(area_weight)
                 if kind == WALL_PLANE:
                     depth = -wp.dot(centre_rel + node_arm, n)
                 if wp.static(boxes):
-                    if kind == WALL_BOX:
-                        c = box_contact(centre_rel + node_arm, q_w, wall_half_extent[w])
-                        depth = c.depth
+                    if kind == WALL_BOX:  # the box grown by the reach: depth is negative within it outside the box
+                        c = box_contact(centre_rel + node_arm, q_w, wall_half_extent[w] + wp.vec3(cell_reach))
+                        depth = c.depth - cell_reach
                         n = c.normal
                 if wp.static(meshes):
                     if kind == WALL_MESH:
+                        half_thickness = wall_half_thickness[w]
+                        if half_thickness == 0.0:
+                            cell_reach = 0.0  # a solid reports inside points only: its patch area enters by cells
                         c = mesh_contact(wall_mesh[w], wp.quat_rotate_inv(q_w, centre_rel + node_arm),
-                                         wall_half_thickness[w], side, MESH_NODE_REACH * r, wall_face_boundary,
+                                         half_thickness + cell_reach, side, MESH_NODE_REACH * r, wall_face_boundary,
                                          wall_face_start[w])
-                        depth = c.depth
+                        depth = c.depth - cell_reach
                         n = wp.quat_rotate(q_w, c.normal)
                         area_weight = 0.5 * area_weight  # sampled both ways, as particle pairs
-                if depth <= 0.0:
+                if depth <= -cell_reach:
                     continue
+                fraction = float(1.0)
+                if wp.static(patch):
+                    fraction = patch_fraction(depth, cell_reach, n, wp.quat_rotate(q, node_normal[first + k]))
+                    if fraction == 0.0:
+                        continue
                 if wp.static(boxes):
                     if kind == WALL_BOX:  # pushed out of the far face, with the particle's centre beyond the near one
                         push = wp.quat_rotate_inv(q_w, n)
                         reach = wp.dot(wp.vec3(wp.abs(push[0]), wp.abs(push[1]), wp.abs(push[2])), wall_half_extent[w])
-                        if wp.dot(push, wp.quat_rotate_inv(q_w, centre_rel)) < -reach:
+                        if wp.dot(push, wp.quat_rotate_inv(q_w, centre_rel)) < -reach and depth > 0.0:
                             reversed_count = reversed_count + 1
                 arm = node_arm + (0.5 * depth) * n  # contact point - particle centre
                 v_rel = v_i
@@ -485,7 +510,8 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                     v_rel = v_rel + wp.cross(w_i, arm)
                 if wp.static(moving):
                     v_rel = v_rel - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm)
-                acc = add_point(acc, depth, n, arm, v_rel, area_weight, e_star, r, m_i, beta, mu, friction_speed)
+                acc = add_point(acc, depth, n, arm, v_rel, area_weight, fraction, e_star, r, m_i, beta, mu,
+                                friction_speed)
             if wp.static(meshes):  # the wall's own nodes near the particle, in the particle's SDF
                 if kind == WALL_MESH:
                     half = wall_half_thickness[w]
@@ -513,26 +539,38 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                         if wp.static(scaled):
                             p_body = p_body / s_i
                         s = sdf_sample(sdf_values, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_body)
-                        if s.inside_grid == 0 or s.value >= 0.0:
-                            continue
-                        grad_len = wp.length(s.gradient)
-                        if grad_len == 0.0:
+                        if s.inside_grid == 0:
                             continue
                         depth = -s.value
                         if wp.static(scaled):
                             depth = depth * s_i
+                        area_weight = float(0.0)
+                        cell_reach = float(0.0)
+                        if wp.static(weighted):
+                            area_weight = wall_node_area[node_first + index]
+                            if wp.static(patch):
+                                cell_reach = patch_reach(area_weight)
+                            area_weight = 0.5 * area_weight  # sampled both ways, as particle pairs
+                        if depth <= -cell_reach:
+                            continue
+                        grad_len = wp.length(s.gradient)
+                        if grad_len == 0.0:
+                            continue
                         outward = wp.quat_rotate(q, s.gradient / grad_len)  # out of the particle
+                        fraction = float(1.0)
+                        if wp.static(patch):
+                            fraction = patch_fraction(depth, cell_reach, outward,
+                                                      wp.quat_rotate(q_w, wall_node_normal[node_first + index]))
+                            if fraction == 0.0:
+                                continue
                         arm = rel + (0.5 * depth) * outward
                         v_rel = v_i
                         if wp.static(rotation):
                             v_rel = v_rel + wp.cross(w_i, arm)
                         if wp.static(moving):
                             v_rel = v_rel - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm)
-                        area_weight = float(0.0)
-                        if wp.static(area):
-                            area_weight = 0.5 * wall_node_area[node_first + index]
-                        acc = add_point(acc, depth, -outward, arm, v_rel, area_weight, e_star, r, m_i, beta, mu,
-                                        friction_speed)
+                        acc = add_point(acc, depth, -outward, arm, v_rel, area_weight, fraction, e_star, r, m_i, beta,
+                                        mu, friction_speed)
             if reversed_count > 0:  # integer atomics: deterministic as they are
                 wp.atomic_add(reversed_out, 2, reversed_count)
                 wp.atomic_max(reversed_out, 3, i * wall_count + w + 1)
@@ -566,9 +604,7 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                 wn_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.weighted_normal + zero3, preserve_type=True)), 0)
                 wx_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.weighted_arm + zero3, preserve_type=True)), 0)
                 wr2_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.weighted_r2 + 0.0)), 0)
-            scale = float(1.0)
-            if wp.static(average):
-                scale = 1.0 / float(count)
+            scale = pair_scale(wp.static(rule), count, k_sum, e_star)
             f_wall = scale * f_sum
             t_wall = scale * t_sum
             if wp.static(pair_damping):  # one dashpot per (particle, wall) contact, calibrated to e
@@ -576,7 +612,7 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                     normal = wp.normalize(wn_sum)
                     c_d = pair_dashpot(material_pair_zeta, mat * exponent_count, exponent_count, exponent_first,
                                        exponent_step, scale * w_sum, scale * k_sum, depth_max,
-                                       wp.static(1 if average else 0), m_i)
+                                       wp.static(rule), m_i)
                     per_stiffness = -c_d / k_sum
                     keep = per_stiffness * no_pull_factor(wp.dot(per_stiffness * g_sum, normal),
                                                           wp.dot(f_wall, normal))
@@ -595,9 +631,10 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                     if wp.static(moving):
                         v_c = v_c - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm_c)
                         w_rel = w_rel + wall_spin[w]
+                    k_n = pair_normal_stiffness(wp.static(rule), scale * w_sum, scale * k_sum, depth_max, e_star, r)
                     out = pair_law(spring_old, rolling_old, normal, v_c, w_rel, wp.dot(f_wall, normal), scale * w_sum,
-                                   patch_r2, e_star, material_pair_g_star[mat], r, m_i, 1.4 * m_i * r * r, beta, mu,
-                                   material_pair_rolling[mat], dt)
+                                   k_n, patch_r2, e_star, material_pair_g_star[mat], r, m_i, 1.4 * m_i * r * r, beta,
+                                   mu, material_pair_rolling[mat], dt)
                     wall_spring[i * wall_count + w] = out.spring
                     wall_rolling[i * wall_count + w] = out.rolling
                     f_wall = f_wall + out.force
@@ -632,7 +669,7 @@ def wall_contacts(model, state, control, contacts, pipe) -> None:
                                  records, m.has_scales, m.open_system, m.has_worlds),
         dim=m.particle_count,
         inputs=[m.sdf_values, m.shape_sdf_offset, m.shape_sdf_dims, m.shape_sdf_origin, m.shape_sdf_dx,
-                m.shape_node_start, m.shape_node_count, m.node_position, m.node_area, m.particle_shape,
+                m.shape_node_start, m.shape_node_count, m.node_position, m.node_area, m.node_normal, m.particle_shape,
                 m.particle_material, m.particle_radius, m.particle_mass, m.particle_scale, m.particle_world,
                 m.wall_world, len(m.materials),
                 m.material_pair_e_star,

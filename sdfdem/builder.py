@@ -576,6 +576,7 @@ class SceneBuilder:
                 speed,
                 strict=time_step_check == "error",
                 band=self._contact_band(),
+                flat_area=self._flat_areas() if feats.patch else None,
             )
         state = self._build_state(dev, model)
         control = self._build_control(dev)
@@ -636,11 +637,15 @@ class SceneBuilder:
                     f"{len(meshes)} mesh(es): {faces:,} faces, about {wall_nodes:,} wall nodes")
         return est
 
-    def suggest_time_step(self, impact_speed: float | None = None):
+    def suggest_time_step(self, impact_speed: float | None = None, features: Features | None = None):
         """Time-step guidance for this scene (:class:`sdfdem.stability.TimeStepReport`); ``.suggested`` is
-        the largest dt within it."""
+        the largest dt within it. ``features``: the features the scene will be built with (their contact
+        model sets the flat-face limit; default ``Features()``)."""
         from .stability import check_time_step
 
+        if features is not None and not isinstance(features, Features):
+            raise InputError(f"features must be a sdfdem.Features, got {type(features).__name__}")
+        patch = (features or Features()).patch
         if not self.materials or not self._p_shape:
             raise InputError("add materials and particles before asking for a time step")
         radius = self._radii()
@@ -659,7 +664,13 @@ class SceneBuilder:
             strict=False,
             quiet=True,
             band=self._contact_band(),
+            flat_area=self._flat_areas() if patch else None,
         )
+
+    def _flat_areas(self) -> np.ndarray:
+        """Per particle: the area [m^2] of its shape's largest flat face at its scale."""
+        per_shape = {k: self.shapes[k].largest_flat_area for k in set(self._p_shape)}
+        return np.array([per_shape[k] for k in self._p_shape]) * np.asarray(self._p_scale) ** 2
 
     def _wave_radius(self, device) -> np.ndarray:
         """Per particle: the smaller of the volume-equivalent radius and the radius of the largest

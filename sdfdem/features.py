@@ -23,6 +23,14 @@ class ContactModel(enum.Enum):
     NODE_HERTZ = "node"
     """The paper's: every contact point is a Hertz contact of the bounding radii,
     ``(4/3) E* sqrt(R*) d^(3/2)`` (eqs. 10-11), combined by ``reduction`` (eq. 20)."""
+    PATCH = "patch"
+    """Each contact point presses with a linear pressure ``kappa E* d / sqrt(A)`` over its area, A being
+    the contact's patch (the summed areas of its touching points; each direction of a two-way sampled
+    pair carries half of a point's area), ``kappa = 8 / (3 sqrt(2 pi))``. The contact's force is then
+    ``kappa E* V / sqrt(A)`` with V the sampled overlap volume: Hertz's law for any locally paraboloidal
+    contact (two spheres, a sphere or an ellipsoid on a plane: the local curvatures, not the bounding
+    radii) and within 6 % of a flat punch's stiffness ``2 E* sqrt(A / pi)`` for a face on a face, with a
+    stiffness that stays finite as the overlap vanishes. Its points are always summed."""
     AREA = "area"
     """Each node carries its share A_k of the surface (a third of its triangles' areas) and presses
     with the local pressure ``p(d) = E* sqrt(d) / (pi sqrt(R*))``, whose integral over the overlap
@@ -110,7 +118,9 @@ class Features:
     rotation: bool = True
     friction_model: FrictionModel = FrictionModel.SPRING
     normal_damping: NormalDamping = NormalDamping.PAIR
-    reduction: ContactReduction = ContactReduction.AVERAGE
+    reduction: ContactReduction | None = None
+    """How the node model combines a pair's contact points; None: averaging for the node model, summing
+    for the area and patch models (whose points integrate a pressure: averaging is refused for them)."""
     normal_force: NormalForce = NormalForce.POTENTIAL
     contact_model: ContactModel = ContactModel.NODE_HERTZ
     sampler: SdfSampler = SdfSampler.DENSE
@@ -122,6 +132,11 @@ class Features:
     def __post_init__(self):
         enums = (("reduction", ContactReduction), ("normal_force", NormalForce), ("contact_model", ContactModel),
                  ("sampler", SdfSampler), ("friction_model", FrictionModel), ("normal_damping", NormalDamping))
+        if self.reduction is None:
+            model = ContactModel(self.contact_model) if self.contact_model in [m.value for m in ContactModel] \
+                else self.contact_model
+            integrated = model in (ContactModel.AREA, ContactModel.PATCH)
+            object.__setattr__(self, "reduction", ContactReduction.SUM if integrated else ContactReduction.AVERAGE)
         for name, kind in enums:
             value = getattr(self, name)
             if not isinstance(value, kind):
@@ -138,10 +153,17 @@ class Features:
             if not (isinstance(value, bool) or (inferable and value is None)):
                 allowed = "True, False or None (inferred)" if inferable else "True or False"
                 raise InputError(f"feature {f.name} must be {allowed}, got {value!r}")
-        if self.contact_model is ContactModel.AREA and self.reduction is not ContactReduction.SUM:
+        if self.contact_model in (ContactModel.AREA, ContactModel.PATCH) and self.reduction is not ContactReduction.SUM:
             raise InputError(
-                "contact_model='area' integrates a pressure over the nodes, so their forces must be summed: "
-                "pass reduction='sum' with it (averaging would divide the integral by the node count)"
+                f"contact_model={self.contact_model.value!r} integrates a pressure over the nodes, so their forces "
+                "must be summed: pass reduction='sum' or leave reduction unset (averaging would divide the "
+                "integral by the node count)"
+            )
+        if self.contact_model is ContactModel.PATCH and self.damping and self.normal_damping is NormalDamping.NODE:
+            raise InputError(
+                "contact_model='patch' sets each point's stiffness from the whole contact's patch, which a point "
+                "does not know while it is sampled: its damping is the pair dashpot; pass normal_damping='pair' "
+                "(the default) with it"
             )
         if self.rolling and (self.friction_model is not FrictionModel.SPRING or not self.rotation):
             raise InputError(
@@ -165,7 +187,13 @@ class Features:
     def pair_sums(self) -> bool:
         """The narrow phase sums each pair's elastic force, normal, contact point and stiffness
         (for the spring law or the pair dashpot)."""
-        return self.spring or self.pair_damping
+        return self.spring or self.pair_damping or self.contact_model is ContactModel.PATCH
+
+    @property
+    def patch(self) -> bool:
+        """The patch model: each pair's points are scaled by ``kappa E* / sqrt(A)`` of its patch area A,
+        which the pair sums carry (the points' stiffness sum is A)."""
+        return self.contact_model is ContactModel.PATCH
 
     def as_dict(self) -> dict:
         return {f.name: (v.value if isinstance(v, enum.Enum) else v)

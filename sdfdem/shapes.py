@@ -258,6 +258,15 @@ class Shape:
             normals = weighted[face]
         return normals / np.linalg.norm(normals, axis=1, keepdims=True)
 
+    @property
+    def largest_flat_area(self) -> float:
+        """Area [m^2] of the shape's largest flat face: coplanar adjacent triangles together (trimesh's
+        facets), or its largest triangle (the flat contact a face can make with a wall or a face)."""
+        mesh = self.trimesh
+        faces = float(mesh.area_faces.max())
+        facets = mesh.facets_area
+        return max(faces, float(facets.max())) if len(facets) else faces
+
     def sdf(self, device=None) -> SdfGrid:
         """The shape's SDF grid, built on ``device`` on first use (then cached).
 

@@ -10,8 +10,17 @@
 - contact band of a shape: the distance a node may travel in one step without skipping a contact,
   the smaller of its mean edge length and two SDF cells.
 
+- flat contact of the patch model (``Features(contact_model="patch")``): a face of area A pressed on a
+  wall or a face is a linear spring ``k = kappa E* sqrt(A)`` whatever the load (a flat punch), the
+  stiffest contact a particle makes; its half period ``pi sqrt(m* / k_eff)`` must last
+  STEPS_PER_CONTACT steps too, with ``k_eff = FLAT_MODE_FACTOR max(1, 4 G* / E*) k`` (the tangential
+  spring is 4 G* / E* times the normal one, and a face rocking on a face is up to twice as stiff
+  per inertia as its normal mode). The node models' point stiffness vanishes with the overlap, so
+  their Hertz contact time is the limit.
+
 A time step is accepted when ``dt <= RAYLEIGH_FRACTION * t_R``, ``dt <= t_c / STEPS_PER_CONTACT``
-and ``v dt <= TUNNELLING_FRACTION * band``; the suggested time step is the smallest of the limits.
+(and ``dt <= t_flat / STEPS_PER_CONTACT`` under the patch model) and ``v dt <= TUNNELLING_FRACTION * band``;
+the suggested time step is the smallest of the limits.
 """
 
 from __future__ import annotations
@@ -23,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .materials import Material, effective_modulus
+from .materials import Material, effective_modulus, effective_shear_modulus
 
 #: Largest accepted dt as a fraction of the Rayleigh time step (common guidance: 0.2 to 0.4).
 RAYLEIGH_FRACTION = 0.3
@@ -34,6 +43,10 @@ STEPS_PER_CONTACT = 10
 MAX_OVERLAP_FRACTION = 0.5
 #: A particle may move at most this fraction of the contact band (node spacing, SDF margin) per step.
 TUNNELLING_FRACTION = 0.5
+#: The patch model's flat-face stiffness kappa E* sqrt(A) (kernels/contact_model.py: PATCH_KAPPA).
+PATCH_KAPPA = 8.0 / (3.0 * math.sqrt(2.0 * math.pi))
+#: Margin on a flat contact's stiffness for its rocking mode (a face rocking on a face).
+FLAT_MODE_FACTOR = 2.0
 
 
 class TimeStepWarning(UserWarning):
@@ -82,6 +95,8 @@ class TimeStepReport:
     """Largest Hertz overlap at the expected impact speed, over R* (the softest, heaviest pair)."""
     band_limit: float = math.inf
     """TUNNELLING_FRACTION * smallest contact band / impact speed [s]."""
+    flat_contact_time: float = math.inf
+    """Shortest half period of a flat face on a wall or a face under the patch model [s] (inf otherwise)."""
 
     @property
     def ok(self) -> bool:
@@ -93,7 +108,9 @@ class TimeStepReport:
             f"(dt should be <= {RAYLEIGH_FRACTION} of it), a Hertz contact at {self.impact_speed:.3g} m/s lasts "
             f"{self.contact_time:.3g} s (dt should be <= 1/{STEPS_PER_CONTACT} of it), and at that speed a node "
             f"should move at most {TUNNELLING_FRACTION} of the contact band per step (dt <= {self.band_limit:.3g} s);"
-            f" use dt <= {self.suggested:.3g} s, or pass impact_speed= if impacts are slower"
+            + (f" a flat face's contact lasts {self.flat_contact_time:.3g} s under the patch model (dt should be <= "
+               f"1/{STEPS_PER_CONTACT} of it);" if math.isfinite(self.flat_contact_time) else "")
+            + f" use dt <= {self.suggested:.3g} s, or pass impact_speed= if impacts are slower"
         )
 
 
@@ -109,10 +126,12 @@ def check_time_step(
     strict: bool,
     quiet: bool = False,
     band: float = math.inf,
+    flat_area: np.ndarray | None = None,
 ) -> TimeStepReport:
     """Compare ``dt`` with the Rayleigh and Hertz limits of the scene; warn (or raise if ``strict``).
 
-    ``wave_radius`` is the Rayleigh radius of each particle, ``radius`` its bounding radius.
+    ``wave_radius`` is the Rayleigh radius of each particle, ``radius`` its bounding radius;
+    ``flat_area`` [m^2] its largest flat face, under the patch model only (None otherwise).
     """
     rayleigh = min(rayleigh_time_step(materials[m], r) for m, r in zip(particle_material, wave_radius))
     # the shortest contact: lightest, smallest, stiffest particle against its own kind or a wall
@@ -133,15 +152,28 @@ def check_time_step(
         ]:
             e_star = effective_modulus(materials[m], other)
             overlap = max(overlap, hertz_max_overlap(m_star, r_star, e_star, impact_speed) / r_star)
+    flat = math.inf
+    if flat_area is not None:
+        for m in np.unique(particle_material):
+            sel = particle_material == m
+            k = int(np.argmin(mass[sel] / np.sqrt(flat_area[sel])))  # the lightest for its face
+            mi, ai = float(mass[sel][k]), float(flat_area[sel][k])
+            for other, m_star in [(materials[m], 0.5 * mi)] + [(materials[w], mi) for w in wall_materials]:
+                e_star = effective_modulus(materials[m], other)
+                g_star = effective_shear_modulus(materials[m], other)
+                stiffness = FLAT_MODE_FACTOR * max(1.0, 4.0 * g_star / e_star) * PATCH_KAPPA * e_star * math.sqrt(ai)
+                flat = min(flat, math.pi * math.sqrt(m_star / stiffness))
     band_limit = TUNNELLING_FRACTION * band / impact_speed
     report = TimeStepReport(
         dt=dt,
         rayleigh=rayleigh,
         contact_time=contact,
         impact_speed=impact_speed,
-        suggested=min(RAYLEIGH_FRACTION * rayleigh, contact / STEPS_PER_CONTACT, band_limit),
+        suggested=min(RAYLEIGH_FRACTION * rayleigh, contact / STEPS_PER_CONTACT, band_limit,
+                      flat / STEPS_PER_CONTACT),
         overlap_fraction=overlap,
         band_limit=band_limit,
+        flat_contact_time=flat,
     )
     if overlap > MAX_OVERLAP_FRACTION and not quiet:
         warnings.warn(

@@ -36,4 +36,4 @@ def test_area_model_needs_summing():
     from sdfdem import Features, InputError
 
     with pytest.raises(InputError, match="pass reduction='sum'"):
-        Features(contact_model="area")
+        Features(contact_model="area", reduction="average")

@@ -176,10 +176,10 @@ def test_tangential_load_cycle_stays_within_the_coulomb_limit_and_dissipates():
     law = make_pair_law(False, False)
 
     @wp.kernel
-    def cycle(v_t: wp.array(dtype=wp.vec3), f_el: float, dt: float, force_out: wp.array(dtype=wp.vec3)):
+    def cycle(v_t: wp.array(dtype=wp.vec3), f_el: float, k_n: float, dt: float, force_out: wp.array(dtype=wp.vec3)):
         spring = wp.vec3(0.0)
         for k in range(v_t.shape[0]):
-            out = law(spring, wp.vec3(0.0), wp.vec3(0.0, 0.0, 1.0), v_t[k], wp.vec3(0.0), f_el, f_el, 0.0, 5.3e6,
+            out = law(spring, wp.vec3(0.0), wp.vec3(0.0, 0.0, 1.0), v_t[k], wp.vec3(0.0), f_el, f_el, k_n, 0.0, 5.3e6,
                       2.1e6, 0.005, 1e-3, 1e-8, 0.0, 0.4, 0.0, dt)
             spring = out.spring
             force_out[k] = out.force
@@ -192,7 +192,9 @@ def test_tangential_load_cycle_stays_within_the_coulomb_limit_and_dissipates():
                  device="cpu")
     forces = wp.zeros(steps, dtype=wp.vec3, device="cpu")
     f_n = 1.0
-    wp.launch(cycle, dim=1, inputs=[v, f_n, dt], outputs=[forces], device="cpu")
+    hertz_depth = (0.75 * f_n / (5.3e6 * np.sqrt(0.005))) ** (2.0 / 3.0)
+    k_n = 2.0 * 5.3e6 * np.sqrt(0.005 * hertz_depth)  # the normal stiffness at the Hertz depth of F_n
+    wp.launch(cycle, dim=1, inputs=[v, f_n, k_n, dt], outputs=[forces], device="cpu")
     fx = forces.numpy()[:, 0]
     assert np.max(np.abs(fx)) <= 0.4 * f_n * (1 + 1e-6)
     assert np.max(np.abs(fx)) == pytest.approx(0.4 * f_n, rel=1e-6), "the cycle reaches gross sliding"

@@ -64,8 +64,9 @@ class CollisionOptions(SceneOptions):
                             choices=[r.value for r in ContactReduction])
     normal_force: str = option("potential", "'potential' (energy-conserving, default) or 'paper' (unit normal, "
                                "eq. 8/10)", choices=[r.value for r in NormalForce])
-    contact_model: str = option("node", "'node' (the paper's Hertz per node) or 'area' (Hertz-consistent pressure; "
-                                "needs --reduction sum)", choices=[r.value for r in ContactModel])
+    contact_model: str = option("node", "'node' (the paper's Hertz per node), 'patch' (a pressure set by the contact's "
+                                "patch area; needs --reduction sum) or 'area' (Hertz-consistent pressure; needs "
+                                "--reduction sum)", choices=[r.value for r in ContactModel])
     subdivisions: int | None = option(None, "icosphere level of the sphere (default 2: 162 nodes; 6: 40,962)", type=int,
                                       low=0, high=7)
     sample_every: int = option(10, "steps between samples of the time series", low=1)

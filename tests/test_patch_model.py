@@ -1,0 +1,181 @@
+"""The patch contact model (``Features(contact_model="patch")``): a linear pressure whose modulus is set by
+the contact's patch area, ``kappa E* d / sqrt(A)``. Held to Hertz over node counts for sphere pairs and a
+sphere on a plane, to a flat punch's stiffness and to rest for a cube on its face at the suggested dt
+(where the area model is unstable), to the input restitution, to rolling on an incline, and to the
+energy of elastic impacts."""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+import pytest
+import trimesh
+
+from benchmarks.restitution import rebound_ratio
+from sdfdem import Features, InputError, Material, SceneBuilder, Shape
+from sdfdem.app.runner import run_scene
+from sdfdem.app.scene import option_defaults
+from sdfdem.scenes import get_scene
+from sdfdem.stability import PATCH_KAPPA
+
+PATCH = Features(contact_model="patch")
+
+
+@functools.cache  # a run is deterministic on the CPU: the tests share them
+def impact(level, against, seed):
+    """The collision scene's Hertz impact (R = 3.64 cm, 0.08 m/s, e = 1) under the patch model."""
+    scene = get_scene("collision")
+    opts = option_defaults(scene, shape="sphere", orientation="random", seed=seed, subdivisions=level,
+                           sample_every=1, contact_model="patch", reduction="sum", against=against)
+    return run_scene(scene, opts, device="cpu", progress=False)
+
+
+def hertz_error(m):
+    return max(abs(m["max_force_over_hertz"] - 1.0), abs(m["contact_time_over_hertz"] - 1.0))
+
+
+@pytest.mark.parametrize("against", ["particle", "plane"])
+def test_patch_model_converges_to_hertz_as_nodes_are_refined(against):
+    """Worst of two orientations: the error of the largest force and of the contact time falls at
+    least fourfold from 642 to 10,242 nodes, and the elastic impact keeps its kinetic energy."""
+    errors = {level: max(hertz_error(impact(level, against, seed)) for seed in (0, 1)) for level in (3, 5)}
+    assert errors[5] < 0.25 * errors[3], errors
+    for level in (3, 5):
+        for seed in (0, 1):
+            assert impact(level, against, seed)["kinetic_ratio"] == pytest.approx(1.0, abs=1e-2)
+    assert impact(5, against, 0)["kinetic_ratio"] == pytest.approx(1.0, abs=1e-3)
+
+
+def test_patch_model_is_within_2_percent_of_hertz_on_a_plane_at_10242_nodes():
+    errors = [hertz_error(impact(5, "plane", seed)) for seed in range(4)]
+    assert max(errors) < 0.02, errors
+
+
+@pytest.mark.xfail(strict=False, reason="a sphere pair's largest force is within 2.9 % of Hertz at 10,242 nodes, "
+                   "not 2 % (worst of four orientations; 1.2 % at 40,962): sampled both ways, its patch area "
+                   "jitters by a few cells of its ~25 as the two node lattices pass each other")
+def test_patch_model_is_within_2_percent_of_hertz_for_a_pair_at_10242_nodes():
+    errors = [hertz_error(impact(5, "particle", seed)) for seed in range(4)]
+    assert max(errors) < 0.02, errors
+
+
+def flat_cube(subdivisions, youngs=1e7, g=9.81):
+    side = 0.01
+    mesh = trimesh.creation.box(extents=(side, side, side))
+    for _ in range(subdivisions):  # flat subdivision: the new vertices lie on the faces
+        mesh = mesh.subdivide()
+    shape = Shape.from_trimesh(mesh, name="cube", cells_across=16)
+    b = SceneBuilder(gravity=(0.0, 0.0, -g))
+    mat = Material(2000.0, youngs, 0.2, restitution=0.3, friction=0.5)
+    b.add_particle(shape, mat, position=(0.0, 0.0, 0.5 * side + 1e-5))
+    b.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), mat)
+    return b, shape
+
+
+@pytest.mark.parametrize("subdivisions", [0, 2, 3])  # 8, 98, 386 nodes
+def test_a_cube_rests_on_its_face_at_the_suggested_time_step(subdivisions):
+    """The floor carries m g within 1e-4 (mean over 1,000 steps: each step's reading jitters by about 1e-3,
+    the float32 resolution of a 0.2 um overlap of a 1 cm body) and the cube neither drifts nor turns."""
+    b, _ = flat_cube(subdivisions)
+    dt = b.suggest_time_step(features=PATCH).suggested
+    sim = b.build("cpu", dt=dt, features=PATCH)
+    sim.step(int(0.3 / dt))
+    x0, q0 = sim.positions()[0].copy(), sim.orientations()[0].copy()
+    mg = float(sim.masses()[0] * 9.81)
+    loads = []
+    for _ in range(1000):
+        sim.step(1)
+        loads.append(-float(sim.wall_reactions()[0, 2]))
+    assert np.mean(loads) / mg == pytest.approx(1.0, abs=1e-4)
+    assert np.max(np.abs(np.array(loads) / mg - 1.0)) < 0.01
+    assert np.linalg.norm(sim.positions()[0] - x0) < 1e-8
+    assert abs(abs(float(np.dot(sim.orientations()[0], q0))) - 1.0) < 1e-9
+
+
+def test_a_face_on_a_plane_is_a_flat_punch_of_the_faces_area():
+    """Stiffness of a cube's face pressed on the plane: kappa E* sqrt(A), a load-independent spring
+    within 6 % of the flat punch's 2 E* sqrt(A / pi) (measured from the rest overlap under two loads)."""
+    heights = {}
+    for g in (9.81, 4 * 9.81):
+        b, shape = flat_cube(2, g=g)
+        dt = b.suggest_time_step(features=PATCH).suggested
+        sim = b.build("cpu", dt=dt, features=PATCH)
+        sim.step(int(0.3 / dt))
+        heights[g] = (float(sim.positions()[0, 2]), float(sim.masses()[0]))
+    (z1, m), (z4, _) = heights[9.81], heights[4 * 9.81]
+    mat = Material(2000.0, 1e7, 0.2)
+    e_star = 1.0 / (2.0 * (1.0 - mat.poisson_ratio**2) / mat.youngs_modulus)
+    stiffness = 3.0 * m * 9.81 / (z1 - z4)
+    assert stiffness == pytest.approx(PATCH_KAPPA * e_star * 0.01, rel=0.02)
+    assert stiffness == pytest.approx(2.0 * e_star * math.sqrt(1e-4 / math.pi), rel=0.07)
+
+
+def test_the_guidance_shortens_the_time_step_for_flat_faces_under_the_patch_model():
+    b, _ = flat_cube(0)
+    node = b.suggest_time_step()
+    patch = b.suggest_time_step(features=PATCH)
+    assert math.isinf(node.flat_contact_time)
+    assert patch.suggested == pytest.approx(patch.flat_contact_time / 10.0)
+    assert patch.suggested < node.suggested
+    # the limit is the face's, not the mesh's: a cube subdivided to 386 nodes keeps its 1 cm^2 face
+    b, shape = flat_cube(3)
+    assert shape.largest_flat_area == pytest.approx(1e-4, rel=1e-6)
+    assert b.suggest_time_step(features=PATCH).suggested == pytest.approx(patch.suggested, rel=1e-9)
+
+
+@functools.cache
+def patch_rebound(level, e, against, material):
+    return rebound_ratio(level, e, "patch", against, material, "pair", cells_across=32)
+
+
+RESTITUTION_CASES = [(e, level, against) for e in (0.1, 0.5, 0.9) for level in (2, 3) for against in ("pair", "wall")]
+
+
+@pytest.mark.parametrize("e, level, against", RESTITUTION_CASES)
+def test_patch_model_rebounds_near_the_input_restitution(e, level, against):
+    """The pair dashpot under the patch model: within 0.05 of e at 162 and 642 nodes (0.038 the worst
+    measured, a 162-node sphere on a wall at e = 0.5; docs/accuracy.md#restitution)."""
+    assert patch_rebound(level, e, against, "soft-slow") == pytest.approx(e, abs=0.05)
+
+
+@pytest.mark.xfail(strict=False, reason="within 0.035 of e, not 0.01, at 162 and 642 nodes: the pair dashpot's "
+                   "damping ratio is set for the pair's force exponent at each step (1 while a few points touch, "
+                   "1.5 once the patch is Hertzian), exact for a law of one exponent only")
+@pytest.mark.parametrize("e, level, against", RESTITUTION_CASES)
+def test_patch_model_rebounds_within_001_of_the_input_restitution(e, level, against):
+    assert patch_rebound(level, e, against, "soft-slow") == pytest.approx(e, abs=0.01)
+
+
+@pytest.mark.xfail(strict=False, reason="6 % slow at 2,562 nodes with e = 0.5 (the paper's rule: 3-5 %): the resting "
+                   "patch is smaller than a node cell (0.19 mm against 0.36 mm), so the sphere rolls from vertex to "
+                   "vertex over bumps of the lattice's sagitta (~3 um against a 7 um overlap), and the dashpot "
+                   "takes energy at each")
+def test_patch_model_sphere_rolls_down_an_incline_at_its_rolling_acceleration():
+    """2,562 nodes, mu = 0.5, e = 0.5: a = g sin(theta) m / (m + I / r^2) within 1 % (the normal-model
+    issue's target)."""
+    from tests.test_friction import incline
+
+    theta = 20.0
+    shape = Shape.icosphere(0.005, subdivisions=4, cells_across=32)
+    b, _ = incline(theta, shape, 0.5, restitution=0.5)
+    sim = b.build("cpu", dt=1e-5, features=PATCH)
+    sim.step(3_000)
+    v0, t0 = sim.velocities()[0][0], sim.time
+    sim.step(10_000)
+    a = (sim.velocities()[0][0] - v0) / (sim.time - t0)
+    m = sim.masses()[0]
+    inertia = float(sim.model.particle_inertia.numpy()[0][1])
+    r = -float(shape.vertices[:, 2].min())
+    expected = 9.81 * math.sin(math.radians(theta)) * m / (m + inertia / r**2)
+    assert a == pytest.approx(expected, rel=0.01), f"a = {a:.5g} m/s^2 against {expected:.5g}"
+
+
+def test_patch_model_refuses_averaging_and_node_dashpots():
+    with pytest.raises(InputError, match="reduction='sum' or leave reduction unset"):
+        Features(contact_model="patch", reduction="average")
+    with pytest.raises(InputError, match="normal_damping='pair'"):
+        Features(contact_model="patch", normal_damping="node", damping=True)
+    assert Features(contact_model="patch").reduction.value == "sum"
+    assert Features().reduction.value == "average"
