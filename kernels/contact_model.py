@@ -204,6 +204,11 @@ ROLLING_DAMPING_RATIO = 0.3
 #: "reversed": the force pushes its body's surface out, towards the other body (cos 84 deg; a node
 #: pushed tangentially, as on the side face of a box pressed into a floor, is not).
 REVERSED_COSINE = 0.1
+#: ... and deeper than this fraction of the other body's inscribed radius: a contact that deep pulls
+#: because the bodies have passed through each other (a sphere's nodes reverse past its centre, at its
+#: radius). A shallower reversed node is one beside a sharp convex ridge of the other body, whose
+#: medial axis reaches its surface there: pushed out through the ridge's other face, not pulled through.
+REVERSED_MIN_DEPTH = 0.25
 
 _STIFFNESS_CACHE = {}
 

@@ -22,6 +22,7 @@ import warp as wp
 
 from .contact_model import (
     REVERSED_COSINE,
+    REVERSED_MIN_DEPTH,
     make_contact_elastic,
     make_contact_energy,
     make_contact_force,
@@ -84,6 +85,7 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
         shape_sdf_texture: wp.array(dtype=wp.Texture3D),
         shape_node_start: wp.array(dtype=int),
         shape_node_count: wp.array(dtype=int),
+        shape_inscribed_radius: wp.array(dtype=float),
         node_position: wp.array(dtype=wp.vec3),
         node_area: wp.array(dtype=float),
         node_normal: wp.array(dtype=wp.vec3),
@@ -165,6 +167,7 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
             if wp.static(scaled):
                 s_a = particle_scale[a]
                 s_b = particle_scale[b]
+            reversed_min_depth = REVERSED_MIN_DEPTH * s_a * shape_inscribed_radius[shape_a]
             f_sum = wp.vec3(0.0)
             t_a_sum = wp.vec3(0.0)
             t_b_sum = wp.vec3(0.0)
@@ -227,8 +230,8 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                     area_weight = fraction * area_weight  # the share of the cell in contact
                 if depth > 0.0:
                     depth_max = wp.max(depth_max, depth)
-                    if wp.dot(normal, normal_b) > REVERSED_COSINE:
-                        # the force pushes B's node out of B: past A's medial axis, the contact pulls
+                    if wp.dot(normal, normal_b) > REVERSED_COSINE and depth > reversed_min_depth:
+                        # the force pushes B's node out of B: deep past A's medial axis, the contact pulls
                         reversed_count = reversed_count + 1
                         reversed_deepest = wp.max(reversed_deepest, depth)
                     count = count + 1
@@ -391,7 +394,8 @@ def narrow_phase(model, state, contacts, pipe) -> None:
         make_narrow_phase_kernel(m.features, pipe.nodes_per_item, pipe.deterministic, m.has_scales),
         dim=pipe.narrow_threads,
         inputs=[m.sdf_values, m.shape_sdf_offset, m.shape_sdf_dims, m.shape_sdf_origin, m.shape_sdf_dx,
-                m.shape_sdf_volume, m.shape_sdf_texture, m.shape_node_start, m.shape_node_count, m.node_position,
+                m.shape_sdf_volume, m.shape_sdf_texture, m.shape_node_start, m.shape_node_count,
+                m.shape_inscribed_radius, m.node_position,
                 m.node_area, m.node_normal, m.particle_shape, m.particle_material, m.particle_radius, m.particle_mass,
                 m.particle_scale, len(m.materials), m.material_pair_e_star, m.material_pair_damping,
                 m.material_pair_friction,

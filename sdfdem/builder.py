@@ -739,6 +739,7 @@ class SceneBuilder:
         n = self.particle_count
         used_shapes = sorted(set(self._p_shape))
         sdf_parts, offsets, dims, origins, dxs, node_parts, node_start, node_count = [], [], [], [], [], [], [], []
+        inscribed = []
         area_parts, normal_parts, volume_ids, textures, handles = [], [], [], [], []
         sampler = feats.sampler.value
         offset = 0
@@ -766,6 +767,7 @@ class SceneBuilder:
             dims.append(grid.dims if grid else (0, 0, 0))
             origins.append(grid.origin if grid else np.zeros(3))
             dxs.append(shape.dx)
+            inscribed.append(-float(grid.values.min()) if grid is not None else 0.0)
             offset += flat.size
             node_parts.append(np.asarray(shape.nodes, dtype=np.float32))
             area_parts.append(np.asarray(shape.node_areas, dtype=np.float32))
@@ -832,6 +834,7 @@ class SceneBuilder:
             sdf_handles=handles,
             shape_node_start=arr(np.asarray(node_start, dtype=np.int32), int),
             shape_node_count=arr(np.asarray(node_count, dtype=np.int32), int),
+            shape_inscribed_radius=arr(np.asarray(inscribed, dtype=np.float32), float),
             node_position=arr(np.concatenate(node_parts).astype(np.float32), wp.vec3),
             node_area=arr(np.concatenate(area_parts).astype(np.float32), float),
             node_normal=arr(np.concatenate(normal_parts).astype(np.float32), wp.vec3),

@@ -58,6 +58,9 @@ class Model:
     """Start of each shape's nodes in ``node_position``, int32, shape (S,)."""
     shape_node_count: wp.array
     """Surface nodes per shape, int32, shape (S,)."""
+    shape_inscribed_radius: wp.array
+    """Radius of each shape's largest inscribed sphere (its deepest SDF value, sign turned) [m], float32,
+    shape (S,); 0 for a shape no particle uses."""
     node_position: wp.array
     """Surface nodes of all shapes in their body frames [m], vec3, shape (sum of node counts,)."""
     node_area: wp.array

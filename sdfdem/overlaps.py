@@ -14,7 +14,8 @@ sphere reaches the other's centre).
   the smaller bounding radius is reported in an :class:`OverlapWarning` with the speed its stored
   Hertz energy releases.
 - During a run (:func:`reversed_report`): the narrow phase and the wall kernel count the contact
-  nodes whose force has a component above ``REVERSED_COSINE`` along the node's own outward normal;
+  nodes whose force has a component above ``REVERSED_COSINE`` along the node's own outward normal, deeper
+  than ``REVERSED_MIN_DEPTH`` of the other body's inscribed radius;
   any such node stops the run at the next check (rolled back, :class:`~sdfdem.SimulationError`).
   A plane wall pushes every node out along its normal at any depth and never reverses; a box wall
   reverses a node that has crossed the box's mid-plane while the particle's centre lies beyond the
@@ -43,7 +44,7 @@ class OverlapWarning(UserWarning):
 
 def _inscribed_radius(model) -> np.ndarray:
     """Per shape: the depth of the deepest point of its SDF (a sphere's radius) [m], shape (S,)."""
-    return np.array([-float(s.sdf(model.device).values.min()) for s in model.shapes])
+    return model.shape_inscribed_radius.numpy().astype(np.float64)
 
 
 def initial_overlaps(sim) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

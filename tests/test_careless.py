@@ -81,6 +81,21 @@ def test_a_contact_driven_past_the_repulsive_depth_stops_the_run_and_rolls_back(
     np.testing.assert_array_equal(sim.positions(), x0)
 
 
+def test_a_settling_pack_of_bumpy_rocks_raises_no_false_alarm():
+    """The benchmark suite's rock pack (162-node rocks with sharp ridges) at the paper's dt: nodes beside a
+    ridge are pushed out through its other face at shallow depth, which is not a contact that pulls."""
+    import warnings
+
+    from benchmarks.workloads import granular_pack
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sim = granular_pack(100, "rock", spacing=1.001, jitter=0.0).build("cpu", dt=5e-5)
+    sim.step(2000)  # stopped at step 1400 with "contacts too deep" before the depth bound
+    assert sim.step_count == 2000
+    assert sim.energies()["kinetic"] < 1e-3
+
+
 def test_an_impact_the_contact_can_stop_runs_without_a_false_alarm(device):
     # 5 m/s: the Hertz overlap at the turning point is about 1.2 mm, a quarter of the radius
     sim = _pair(2 * R + 2e-4, speed=5.0).build(device=device, dt=2e-6, time_step_check="off", check_interval=10)
