@@ -132,10 +132,8 @@ class Features:
     def __post_init__(self):
         enums = (("reduction", ContactReduction), ("normal_force", NormalForce), ("contact_model", ContactModel),
                  ("sampler", SdfSampler), ("friction_model", FrictionModel), ("normal_damping", NormalDamping))
-        if self.reduction is None:
-            model = ContactModel(self.contact_model) if self.contact_model in [m.value for m in ContactModel] \
-                else self.contact_model
-            integrated = model in (ContactModel.AREA, ContactModel.PATCH)
+        if self.reduction is None:  # the points of the area and patch models integrate a pressure: summed
+            integrated = getattr(self.contact_model, "value", self.contact_model) in ("area", "patch")
             object.__setattr__(self, "reduction", ContactReduction.SUM if integrated else ContactReduction.AVERAGE)
         for name, kind in enums:
             value = getattr(self, name)
