@@ -222,8 +222,8 @@ _STIFFNESS_CACHE = {}
 def make_contact_stiffness(model: str):
     """``@wp.func (depth, elastic_scale, area_weight, e_star, r_star) -> float``: d F_el / d d of one
     contact point [N/m] (the pair dashpot sums them into the pair's stiffness). Under the patch model
-    the point's area ``area_weight`` [m^2]: its sum is the contact's area A, whose flatness V / (A d) the
-    pair dashpot reads (:func:`pair_exponent`, :func:`spread_share`)."""
+    the point's area ``area_weight`` [m^2]: its sum is the contact's area A, whose flatness V / (A d) sets
+    the pair dashpot's spread (:func:`spread_share`)."""
     model = _model(model)
     if model in _STIFFNESS_CACHE:
         return _STIFFNESS_CACHE[model]
@@ -310,16 +310,39 @@ def pair_exponent(rule: int, f_el: float, k_el: float, depth: float) -> float:
     """The exponent n of the pair's force-overlap law F ~ d^n (d its deepest point's depth [m]).
 
     Averaging: 1.5 (a mean of Hertz points grows as d^(3/2) on flat and curved surfaces alike).
-    Summing: n = k d / F from the points' summed stiffness k. Patch: with phi = V / (A d) (1 on a flat
-    face, 1/2 on a paraboloid, m / (m + 2) on a profile d - c r^m) the force of the energy c E* T / sqrt(Q)
-    grows as d^n with n = 1 + 1 / m = (1 + 1 / phi) / 2; ``k_el d / f_el`` is 1 / phi (the callers pass
-    ``k_el = f_el A / V``)."""
+    Summing and the patch model: n = k d / F from the pair's stiffness ``k_el`` (summing: its points'
+    summed stiffness; patch: :func:`patch_stiffness`)."""
     if rule == RULE_AVERAGE or f_el <= 0.0 or depth <= 0.0:
         return 1.5
-    n = k_el * depth / f_el
-    if rule == RULE_PATCH:
-        n = 0.5 * (1.0 + n)
-    return n
+    return k_el * depth / f_el
+
+
+@wp.func
+def patch_approach(f_el: float, moment_q: float, volume: float, factors: wp.vec2, depth: float) -> float:
+    """The patch model's approach [m] of a pair along its normal: the depth ``depth`` d [m] of its deepest
+    point, over the cosine between the points' normals and the pair's, ``F / G``: ``f_el`` F [N] is the
+    energy's gradient along the pair's normal, G = sum dU/dd_k = alpha 2 Q + beta V its gradient in the
+    points' depths (``moment_q`` Q [m^4], ``volume`` V = sum a_k d_k [m^3], ``factors`` (alpha, beta) of
+    :func:`patch_factors`). On a wall the points' normals are the pair's (G = F); on a pair each point's
+    depth runs along the other body's normal there, tilted from the pair's, so d grows slower than the
+    approach and the stiffness n F / d would be too stiff."""
+    gradient = factors[0] * 2.0 * moment_q + factors[1] * volume
+    if f_el <= 0.0 or gradient <= f_el:
+        return depth
+    return depth * gradient / f_el
+
+
+@wp.func
+def patch_stiffness(f_el: float, energy: float, approach: float) -> float:
+    """The patch model's pair stiffness [N/m], ``n F / delta`` with the exponent read from the overlap energy
+    U [J] the pair stores: a law F = K delta^n stores U = F delta / (n + 1), so n = F delta / U - 1 (``f_el``
+    F [N], ``approach`` delta [m], :func:`patch_approach`). U integrates the force over the approach, so n
+    is the loading curve's mean exponent, which sets the rebound of a dashpot scaled by it, where the local
+    slope (1 while one point touches, 1.5 once the patch is Hertzian) does not; exact for any homogeneous
+    profile (a face, a wedge, a paraboloid)."""
+    if f_el <= 0.0 or approach <= 0.0 or energy <= 0.0:
+        return 0.0
+    return wp.max(f_el * approach / energy - 1.0, 1.0) * f_el / approach
 
 
 @wp.func

@@ -30,8 +30,10 @@ from .contact_model import (
     pair_normal_stiffness,
     pair_rule,
     pair_scale,
+    patch_approach,
     patch_energy,
     patch_factors,
+    patch_stiffness,
     spread_share,
 )
 from .pipeline import module_options
@@ -136,6 +138,7 @@ def make_pair_reduce_kernel(features, deterministic: bool = False):
             m_j = particle_mass[j]
             f_el = float(0.0)  # the pair's elastic normal force [N] and its points' stiffness sum as the laws read them
             k_el = float(0.0)
+            approach = pair_depth_in[p]  # the pair's approach along its normal [m] (patch_approach)
             if wp.static(sums):
                 w_sum = pair_elastic_in[p]
                 normal = wp.normalize(pair_normal_in[p])
@@ -149,9 +152,10 @@ def make_pair_reduce_kernel(features, deterministic: bool = False):
                     w_j = particle_angular_velocity_in[j]
                     v_rel = v_rel + wp.cross(w_j, arm_j) - wp.cross(w_i, arm_i)
                     w_rel = w_i - w_j
-                if wp.static(patch):  # its exponent reads the patch's flatness V / (A d) (pair_exponent)
+                if wp.static(patch):  # its stiffness reads the exponent from the overlap energy (patch_stiffness)
                     f_el = wp.max(wp.dot(f, normal), 0.0)
-                    k_el = f_el * k_points / w_sum
+                    approach = patch_approach(f_el, pair_moment_in[p], w_sum, ab, pair_depth_in[p])
+                    k_el = patch_stiffness(f_el, patch_energy(pair_moment_in[p], pair_energy_in[p], e_star), approach)
             if wp.static(pair_damping):  # the pair's dashpot, calibrated to e, spread over its points
                 m_eff = m_i * m_j / (m_i + m_j)
                 if wp.static(rotation and patch):  # the patch model: the contact point's effective mass
@@ -161,7 +165,7 @@ def make_pair_reduce_kernel(features, deterministic: bool = False):
                         + normal_inverse_mass(1.0 / m_j, particle_inv_inertia[j], wp.quat(particle_orientation_in[j]),
                                               arm_j, normal))
                 c_d = pair_dashpot(material_pair_zeta, mat * exponent_count, exponent_count, exponent_first,
-                                   exponent_step, f_el, k_el, pair_depth_in[p], wp.static(rule), m_eff)
+                                   exponent_step, f_el, k_el, approach, wp.static(rule), m_eff)
                 per_stiffness = -c_d / pair_stiffness_in[p]
                 f_d = per_stiffness * pair_damp_force_in[p]
                 t_di = per_stiffness * pair_damp_torque_i_in[p]
@@ -185,7 +189,7 @@ def make_pair_reduce_kernel(features, deterministic: bool = False):
                 i_i = 1.4 * m_i * r_i * r_i
                 i_j = 1.4 * m_j * r_j * r_j
                 r_star = r_i * r_j / (r_i + r_j)
-                k_n = pair_normal_stiffness(wp.static(rule), f_el, k_el, pair_depth_in[p], e_star, r_star)
+                k_n = pair_normal_stiffness(wp.static(rule), f_el, k_el, approach, e_star, r_star)
                 out = pair_law(pair_spring[p], pair_rolling[p], normal, v_rel, w_rel, wp.dot(f, normal),
                                f_el, k_n, patch_r2, e_star, material_pair_g_star[mat], r_star,
                                m_i * m_j / (m_i + m_j), i_i * i_j / (i_i + i_j),

@@ -52,10 +52,12 @@ from .contact_model import (
     pair_normal_stiffness,
     pair_rule,
     pair_scale,
+    patch_approach,
     patch_energy,
     patch_factors,
     patch_point,
     patch_share,
+    patch_stiffness,
     spread_share,
 )
 from .pipeline import NODE_CLUSTER, module_options
@@ -646,6 +648,7 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
             k_el = scale * k_sum
             moment_q = float(0.0)
             moment_t = float(0.0)
+            approach = depth_max  # the contact's approach along its normal [m] (patch_approach)
             if wp.static(patch):  # the gradient of the overlap energy c E* T / sqrt(Q)
                 u_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.unit_force + zero3, preserve_type=True)), 0)
                 u_t = wp.tile_extract(wp.tile_sum(wp.tile(acc.unit_torque + zero3, preserve_type=True)), 0)
@@ -663,9 +666,10 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                 if lane == 0:
                     normal = wp.normalize(wn_sum)
                     arm_c = wx_sum / w_sum
-                    if wp.static(patch):  # its exponent reads the patch's flatness V / (A d) (pair_exponent)
+                    if wp.static(patch):  # its stiffness reads the exponent from the overlap energy (patch_stiffness)
                         f_el = wp.max(wp.dot(f_wall, normal), 0.0)
-                        k_el = f_el * k_sum / w_sum
+                        approach = patch_approach(f_el, moment_q, w_sum, ab, depth_max)
+                        k_el = patch_stiffness(f_el, patch_energy(moment_q, moment_t, e_star), approach)
                     if wp.static(spring or (pair_damping and patch)):  # the laws that read the point's velocity
                         if wp.static(rotation):
                             v_c = v_c + wp.cross(w_i, arm_c)
@@ -679,7 +683,7 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                     if wp.static(rotation and patch):  # the patch model: the contact point's effective mass
                         m_eff = 1.0 / normal_inverse_mass(1.0 / m_i, particle_inv_inertia[i], q, arm_c, normal)
                     c_d = pair_dashpot(material_pair_zeta, mat * exponent_count, exponent_count, exponent_first,
-                                       exponent_step, f_el, k_el, depth_max, wp.static(rule), m_eff)
+                                       exponent_step, f_el, k_el, approach, wp.static(rule), m_eff)
                     per_stiffness = -c_d / k_sum
                     f_d = per_stiffness * g_sum
                     t_d = per_stiffness * g_t
@@ -694,7 +698,7 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
             if wp.static(spring):  # the wall is the first body, the particle the second (lane 0's history)
                 if lane == 0:
                     patch_r2 = wp.max(wr2_sum / w_sum - wp.dot(arm_c, arm_c), 0.0)
-                    k_n = pair_normal_stiffness(wp.static(rule), f_el, k_el, depth_max, e_star, r)
+                    k_n = pair_normal_stiffness(wp.static(rule), f_el, k_el, approach, e_star, r)
                     out = pair_law(spring_old, rolling_old, normal, v_c, w_rel, wp.dot(f_wall, normal), f_el, k_n,
                                    patch_r2, e_star, material_pair_g_star[mat], r, m_i, 1.4 * m_i * r * r, beta,
                                    mu, material_pair_rolling[mat], dt)

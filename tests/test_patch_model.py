@@ -133,18 +133,28 @@ RESTITUTION_CASES = [(e, level, against) for e in (0.1, 0.5, 0.9) for level in (
 
 @pytest.mark.parametrize("e, level, against", RESTITUTION_CASES)
 def test_patch_model_rebounds_near_the_input_restitution(e, level, against):
-    """The pair dashpot under the patch model: within 0.05 of e at 162 and 642 nodes (0.026 the worst
-    measured, a 642-node sphere on a wall at e = 0.5; docs/accuracy.md#the-patch-model)."""
-    assert patch_rebound(level, e, against, "soft-slow") == pytest.approx(e, abs=0.05)
+    """The pair dashpot under the patch model: within 0.02 of e at 162 and 642 nodes on 32-cell SDFs
+    (0.016 the worst measured, a 162-node pair at e = 0.1; docs/accuracy.md#the-patch-model)."""
+    assert patch_rebound(level, e, against, "soft-slow") == pytest.approx(e, abs=0.02)
 
 
-@pytest.mark.xfail(strict=False, reason="within 0.03 of e, not 0.01, at 162 and 642 nodes (0.026 the worst in "
-                   "benchmarks.restitution, a 642-node sphere on a wall at e = 0.5): the pair dashpot's damping ratio "
-                   "is set for the pair's force exponent at each step (1 while a few points touch, 1.5 once the "
-                   "patch is Hertzian), exact for a law of one exponent only")
-@pytest.mark.parametrize("e, level, against", RESTITUTION_CASES)
+WITHIN_001 = [(e, level, against) for (e, level, against) in RESTITUTION_CASES if (level, against) != (2, "pair")]
+
+
+@pytest.mark.parametrize("e, level, against", WITHIN_001)
 def test_patch_model_rebounds_within_001_of_the_input_restitution(e, level, against):
+    """The normal-model issue's target, met by 642-node pairs and by spheres on a wall: the dashpot's
+    exponent is the loading curve's mean, ``n = F delta / U - 1`` from the overlap energy U."""
     assert patch_rebound(level, e, against, "soft-slow") == pytest.approx(e, abs=0.01)
+
+
+@pytest.mark.xfail(strict=False, reason="a 162-node pair on 32-cell SDFs rebounds up to 0.016 below e (0.006 on "
+                   "64-cell SDFs, benchmarks.restitution): its contact is half a cell deep, where the trilinear field "
+                   "rounds the polyhedron's edges, so its loading curve is no power law and the dashpot's exponent, "
+                   "the curve's mean, is not the one that sets the rebound")
+@pytest.mark.parametrize("e", [0.1, 0.5, 0.9])
+def test_patch_model_rebounds_within_001_for_a_162_node_pair(e):
+    assert patch_rebound(2, e, "pair", "soft-slow") == pytest.approx(e, abs=0.01)
 
 
 @pytest.mark.xfail(strict=False, reason="2.1 % slow at 2,562 nodes with e = 0.5 (0.3 % at 10,242 in "
