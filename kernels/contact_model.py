@@ -261,6 +261,90 @@ def patch_point(depth: float, area: float) -> wp.vec4:
     return wp.vec4(area * d2, area * depth, area * d2 * depth / 3.0, 0.5 * area * d2)
 
 
+#: Largest tilt (tangent of the angle) between a node's cell and the other surface that the cell model
+#: follows (30 deg): beyond it a cell is counted at the tilt's cap (only deep contacts on curved bodies
+#: tilt that far inside the patch).
+PATCH_TILT_MAX = wp.constant(0.5773503)
+
+
+@wp.struct
+class PatchCell:
+    """One contact point's cell under the patch model (:func:`patch_cell`)."""
+
+    rates: wp.vec4
+    """(dT/dd [m^4], dQ/dd [m^3], T_k [m^5], Q_k [m^4]): its part of the moments and their rates with its depth."""
+    turn_t: wp.vec3
+    """Rate of its T_k with a turn of the node's body [m^5/rad] (the tilt of its cell), world axes."""
+    turn_q: wp.vec3
+    """... and of its Q_k [m^4/rad]."""
+    area: float
+    """The part of its area inside the other body [m^2] (the dashpot's spread weight)."""
+    reach: float
+    """Depth of its deepest corner [m] (> 0: the cell touches)."""
+
+
+@wp.func
+def _cell_mean(d: float, c: float, p: float) -> wp.vec2:
+    """(mean, d mean / dc) over x in [-1, 1] of (d + c x)_+^p (``c`` >= 0): a cell's depth profile, linear
+    across it."""
+    if c <= 1.0e-3 * wp.abs(d):
+        dp = wp.max(d, 0.0)
+        return wp.vec2(wp.pow(dp, p), p * (p - 1.0) * wp.pow(dp, p - 2.0) * c / 3.0)
+    u = wp.max(d + c, 0.0)
+    v = wp.max(d - c, 0.0)
+    mean = (wp.pow(u, p + 1.0) - wp.pow(v, p + 1.0)) / (2.0 * c * (p + 1.0))
+    return wp.vec2(mean, (wp.pow(u, p) + wp.pow(v, p)) / (2.0 * c) - mean / c)
+
+
+@wp.func
+def patch_cell(depth: float, area: float, normal_a: wp.vec3, normal_b: wp.vec3, cell: wp.vec2) -> PatchCell:
+    """A contact point's cell as the patch model integrates it: the point's cell of area ``area`` [m^2] (its
+    share counted) is a square of side ``cell[0]`` [m] on the tangent plane at the node (``normal_b`` the
+    node's normal), lowered by ``cell[1]`` [m], the mean height of the tangent plane over the curved surface
+    (kappa a / 12), and tilted against the other surface (``normal_a``) by the angle between them, so its
+    depth runs linearly across it, ``depth - cell[1] + t x`` for x in [-w/2, w/2], t the tilt's tangent
+    (capped at :data:`PATCH_TILT_MAX`). A cell on a crease or a corner (width 0), or more than 60 deg off the
+    other surface, is its node's point. A curved
+    body's cells then enter and leave the contact as their corners cross the other surface, where its points
+    switched at the nodes. The tilt turns with the bodies: ``turn_t``, ``turn_q`` are the moments' rates with
+    a turn of the node's body (the other body's are their negatives), whose couple keeps the force the
+    gradient of the overlap energy."""
+    out = PatchCell()
+    dot = wp.dot(normal_a, normal_b)
+    cos = wp.abs(dot)
+    axis = wp.cross(normal_b, normal_a)
+    sin = wp.length(axis)
+    tilt = sin / wp.max(cos, 1.0e-6)
+    capped = tilt >= PATCH_TILT_MAX
+    tilt = wp.min(tilt, PATCH_TILT_MAX)
+    d = depth - cell[1]
+    half = 0.5 * cell[0]
+    if cos < 0.5:  # more than 60 deg off the other surface: beside the contact, its node's point
+        half = 0.0
+        d = depth
+    c = half * tilt
+    if area <= 0.0:  # none of its cell on the contact (its surface across the other's): no contact
+        return out
+    out.reach = d + c
+    if out.reach <= 0.0:
+        return out
+    m1 = _cell_mean(d, c, 1.0)
+    m2 = _cell_mean(d, c, 2.0)
+    m3 = _cell_mean(d, c, 3.0)
+    out.rates = wp.vec4(area * m2[0], area * m1[0], area * m3[0] / 3.0, 0.5 * area * m2[0])
+    if c <= 1.0e-3 * wp.abs(d):
+        out.area = area
+    else:
+        out.area = area * wp.clamp(0.5 * (d + c) / c, 0.0, 1.0)
+    if not capped and sin > 1.0e-7:
+        # dc / d(turn of B about the unit axis n_B x n_A): c = w t / 2, t = sin / cos, d cos = sign(dot) sin
+        dc = -half * wp.sign(dot) / (cos * cos)
+        unit = axis / sin
+        out.turn_t = (area * m3[1] / 3.0 * dc) * unit
+        out.turn_q = (0.5 * area * m2[1] * dc) * unit
+    return out
+
+
 @wp.func
 def patch_factors(moment_q: float, moment_t: float, e_star: float) -> wp.vec2:
     """The patch model's factors (alpha, beta) on its two force sums: the overlap energy ``c E* T / sqrt(Q)``
@@ -271,8 +355,10 @@ def patch_factors(moment_q: float, moment_t: float, e_star: float) -> wp.vec2:
     (d_k < T / (2 Q), a quarter of the depth on a paraboloid) pull a little, and the contact pushes."""
     if moment_q <= 0.0:
         return wp.vec2(0.0)
-    root = wp.sqrt(moment_q)
-    return wp.vec2(PATCH_C * e_star / root, -0.5 * PATCH_C * e_star * moment_t / (moment_q * root))
+    # in float64: a contact just begun has moments near float32's smallest (Q ~ a d^3 / c for a cell's corner)
+    q = wp.float64(moment_q)
+    alpha = wp.float64(PATCH_C * e_star) / wp.sqrt(q)
+    return wp.vec2(float(alpha), float(wp.float64(-0.5) * alpha * (wp.float64(moment_t) / q)))
 
 
 @wp.func

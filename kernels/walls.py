@@ -15,6 +15,11 @@ Three kinds of wall, all rigid (R* = R_i and m* = m_i in the contact law), each 
   the mesh's frame) are sampled in the particle's SDF, so an edge of the wall cannot pass between
   the particle's nodes. Each direction takes half of a node's area under the area model, as pairs do.
 
+Under the patch model a particle's node on a smooth part of its surface is integrated against a wall as
+its cell, a tilted square (:func:`~.contact_model.patch_cell`), so a rolling sphere's nodes enter the
+contact smoothly; the cull margins grow by ``Model.shape_cell_reach``, how far outside a wall a node may
+lie with its cell's corner inside. A mesh wall's own nodes stay points.
+
 Contact point: ``node + (d/2) n`` (eq. 9 with an exact distance). The relative velocity at a contact
 is the particle's there minus the wall's (``v_pivot + spin x (x_c - pivot)``). One block of
 ``WALL_LANES`` threads per particle (a tiled launch) visits the walls its bounding sphere reaches;
@@ -41,6 +46,8 @@ import warp as wp
 
 from ..restitution import EXPONENT_STEP, EXPONENTS
 from .contact_model import (
+    PATCH_TILT_MAX,
+    PatchCell,
     make_contact_elastic,
     make_contact_energy,
     make_contact_force,
@@ -53,9 +60,9 @@ from .contact_model import (
     pair_rule,
     pair_scale,
     patch_approach,
+    patch_cell,
     patch_energy,
     patch_factors,
-    patch_point,
     patch_share,
     patch_stiffness,
     spread_share,
@@ -178,14 +185,21 @@ def mesh_contact(mesh: wp.uint64, p: wp.vec3, half_thickness: float, side: float
     out.normal = wp.vec3(0.0)
     if half_thickness == 0.0:
         q = wp.mesh_query_point_sign_normal(mesh, p, reach)
-        if q.result and q.sign < 0.0:
+        if q.result:
             cp = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
             d = wp.length(cp - p)
-            out.depth = d
-            if d > 0.0:
-                out.normal = (cp - p) / d
-            else:
-                out.normal = wp.mesh_eval_face_normal(mesh, q.face)
+            # on the surface within round-off (1e-4 of the query's reach) the direction to the closest point
+            # is noise: the face's normal pushes
+            on_surface = d <= 1.0e-4 * reach
+            if q.sign < 0.0:
+                out.depth = d
+                if on_surface:
+                    out.normal = wp.mesh_eval_face_normal(mesh, q.face)
+                else:
+                    out.normal = (cp - p) / d
+            elif not on_surface:  # outside: a negative depth (a patch cell beside the surface may still reach in)
+                out.depth = -d
+                out.normal = (p - cp) / d
         return out
     q = wp.mesh_query_point_no_sign(mesh, p, reach + half_thickness)
     if not q.result:
@@ -267,11 +281,14 @@ class WallSums:
 
 
 def make_add_point(features):
-    """``@wp.func (sums, depth, n, arm, v_rel, area_weight, share, e_star, r, m, beta, mu, v_eps) -> WallSums``:
-    the sums with one more contact point of depth ``depth`` > 0 whose force pushes the particle along ``n``
-    (``arm``: contact point - particle centre; ``v_rel``: particle velocity relative to the wall's
-    there; ``share``: the share of its cell on the contact, :func:`~.contact_model.patch_share`, 1 but
-    under the patch model)."""
+    """``@wp.func (sums, depth, n, arm, v_rel, area_weight, share, normal_b, cell, turn_sign, e_star, r, m, beta,
+    mu, v_eps) -> WallSums``: the sums with one more contact point of depth ``depth`` (> 0; under the patch
+    model its cell's deepest corner > 0) whose force pushes the particle along ``n`` (``arm``: contact point -
+    particle centre; ``v_rel``: particle velocity relative to the wall's there; ``share``: the share of its
+    cell on the contact, :func:`~.contact_model.patch_share`, 1 but under the patch model; ``normal_b``,
+    ``cell``: the point's own surface normal and its cell, :func:`~.contact_model.patch_cell` (a zero cell:
+    a point); ``turn_sign``: -1 when the point is the particle's node, +1 when it is the wall's, the sign of
+    its cell's tilt couple on the particle)."""
     f = features
     track_energy, pair_damping, sums, patch = f.track_energy, f.pair_damping, f.pair_sums, f.patch
     deepest = f.track_max_depth or pair_damping or f.patch
@@ -284,8 +301,14 @@ def make_add_point(features):
 
     @wp.func
     def add_point(acc: WallSums, depth: float, n: wp.vec3, arm: wp.vec3, v_rel: wp.vec3, area_weight: float,
-                  share: float, e_star: float, r: float, m_i: float, beta: float, mu: float,
-                  friction_speed: float) -> WallSums:
+                  share: float, normal_b: wp.vec3, cell: wp.vec2, turn_sign: float, e_star: float, r: float,
+                  m_i: float, beta: float, mu: float, friction_speed: float) -> WallSums:
+        weight = share * area_weight  # the share of the point's cell on the contact (patch model)
+        pc = PatchCell()
+        if wp.static(patch):  # the point's cell (normal_b: the point's own surface normal)
+            pc = patch_cell(depth, weight, n, normal_b, cell)
+            if pc.reach <= 0.0:
+                return acc
         out = WallSums()  # a copy, field by field, with this point added
         out.force = acc.force
         out.torque = acc.torque
@@ -303,30 +326,45 @@ def make_add_point(features):
         out.moment_q = acc.moment_q
         out.moment_t = acc.moment_t
         out.count = acc.count + 1
-        weight = share * area_weight  # the share of the point's cell on the contact (patch model)
-        force = contact_force(depth, n, 1.0, weight, v_rel, e_star, r, m_i, beta, mu, friction_speed)
+        force = wp.vec3(0.0)
+        if wp.static(not patch):
+            force = contact_force(depth, n, 1.0, weight, v_rel, e_star, r, m_i, beta, mu, friction_speed)
         if wp.static(patch):  # the rates of the overlap's two moments, along the normal
-            moments = patch_point(depth, weight)
+            moments = pc.rates
             force = moments[0] * n
             unit = moments[1] * n
             out.unit_force = acc.unit_force + unit
-            out.unit_torque = acc.unit_torque + wp.cross(arm, unit)
+            # with the couple of the cell's tilt: turn_sign -1 when the node is the particle's, +1 the wall's
+            out.unit_torque = acc.unit_torque + wp.cross(arm, unit) + turn_sign * pc.turn_q
             out.moment_t = acc.moment_t + moments[2]
             out.moment_q = acc.moment_q + moments[3]
         out.force = acc.force + force
         out.torque = acc.torque + wp.cross(arm, force)
+        if wp.static(patch):
+            out.torque = out.torque + turn_sign * pc.turn_t
         if wp.static(track_energy and not patch):
             out.energy = acc.energy + contact_energy(depth, e_star, r, weight)
         if wp.static(deepest):
-            out.depth_max = wp.max(acc.depth_max, depth)
+            if wp.static(patch):  # the cell's deepest corner
+                out.depth_max = wp.max(acc.depth_max, pc.reach)
+            else:
+                out.depth_max = wp.max(acc.depth_max, depth)
         if wp.static(sums):
-            k_node = contact_stiffness(depth, 1.0, weight, e_star, r)
+            k_node = float(0.0)
+            if wp.static(patch):  # the cell's area inside the wall
+                k_node = pc.area
+            else:
+                k_node = contact_stiffness(depth, 1.0, weight, e_star, r)
             out.stiffness = acc.stiffness + k_node
             if wp.static(pair_damping):  # the contact's dashpot spread over the points by their stiffness
                 g = (k_node * wp.dot(v_rel, n)) * n
                 out.damp_force = acc.damp_force + g
                 out.damp_torque = acc.damp_torque + wp.cross(arm, g)
-            w_el = contact_elastic(depth, 1.0, weight, e_star, r)
+            w_el = float(0.0)
+            if wp.static(patch):  # the cell's overlap volume, dQ/dd
+                w_el = pc.rates[1]
+            else:
+                w_el = contact_elastic(depth, 1.0, weight, e_star, r)
             out.elastic = acc.elastic + w_el
             out.weighted_normal = acc.weighted_normal + w_el * n
             out.weighted_arm = acc.weighted_arm + w_el * arm
@@ -381,6 +419,8 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
         node_position: wp.array(dtype=wp.vec3),
         node_area: wp.array(dtype=float),
         node_normal: wp.array(dtype=wp.vec3),
+        node_cell: wp.array(dtype=wp.vec2),
+        shape_cell_reach: wp.array(dtype=float),
         shape_cluster_start: wp.array(dtype=int),
         node_cluster_centre: wp.array(dtype=wp.vec3),
         node_cluster_radius: wp.array(dtype=float),
@@ -459,6 +499,11 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
             s_i = particle_scale[i]
         force_total = wp.vec3(0.0)
         torque_total = wp.vec3(0.0)
+        reach_i = r  # how far from the centre a node's cell may touch a wall
+        cell_reach = float(0.0)  # ... beyond the particle's bounding sphere (body frame, unscaled)
+        if wp.static(patch):
+            cell_reach = shape_cell_reach[shape]
+            reach_i = r + s_i * cell_reach
         for w in range(wall_count):
             spring_old = wp.vec3(0.0)
             rolling_old = wp.vec3(0.0)
@@ -478,18 +523,18 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
             q_w = wall_orientation[w]
             # bounding sphere clear of the wall: no node can touch it
             if kind == WALL_PLANE:
-                if wp.dot(centre_rel, wall_normal[w]) >= r:
+                if wp.dot(centre_rel, wall_normal[w]) >= reach_i:
                     continue
             if wp.static(boxes):
                 if kind == WALL_BOX:
-                    if box_distance(centre_rel, q_w, wall_half_extent[w]) >= r:
+                    if box_distance(centre_rel, q_w, wall_half_extent[w]) >= reach_i:
                         continue
             side = float(0.0)  # a shell's side the particle is on
             c_local = wp.vec3(0.0)  # the particle's centre in the mesh's frame
             if wp.static(meshes):
                 if kind == WALL_MESH:
                     c_local = wp.quat_rotate_inv(q_w, centre_rel)
-                    side = mesh_side(wall_mesh[w], c_local, r + wall_half_thickness[w])
+                    side = mesh_side(wall_mesh[w], c_local, reach_i + wall_half_thickness[w])
                     if side == 0.0:
                         continue
             # the wall's velocity at a point: v_pivot + spin x (point - pivot)
@@ -508,7 +553,7 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                     if k % cluster_size == 0:
                         cl = shape_cluster_start[shape] + k // cluster_size
                         clear = cluster_clear(kind, centre_rel, q, q_w, wall_normal[w], wall_half_extent[w],
-                                              node_cluster_centre[cl], node_cluster_radius[cl], s_i)
+                                              node_cluster_centre[cl], node_cluster_radius[cl] + cell_reach, s_i)
                     if clear == 1:
                         continue
                 node_body = node_position[first + k]
@@ -537,11 +582,20 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                         depth = c.depth
                         n = wp.quat_rotate(q_w, c.normal)
                         area_weight = 0.5 * area_weight  # sampled both ways, as particle pairs
-                if depth <= 0.0:
-                    continue
                 cell_share = float(1.0)
-                if wp.static(patch):
-                    cell_share = patch_share(n, wp.quat_rotate(q, node_normal[first + k]))
+                normal_b = wp.vec3(0.0)
+                cell = wp.vec2(0.0)
+                if wp.static(patch):  # the node may lie outside the wall and its cell reach in
+                    cell = node_cell[first + k]
+                    if wp.static(scaled):
+                        cell = s_i * cell
+                    if depth <= cell[1] - 0.5 * PATCH_TILT_MAX * cell[0]:
+                        continue
+                    normal_b = wp.quat_rotate(q, node_normal[first + k])
+                    cell_share = patch_share(n, normal_b)
+                else:
+                    if depth <= 0.0:
+                        continue
                 if wp.static(boxes):
                     if kind == WALL_BOX:  # pushed out of the far face, with the particle's centre beyond the near one
                         push = wp.quat_rotate_inv(q_w, n)
@@ -554,8 +608,8 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                     v_rel = v_rel + wp.cross(w_i, arm)
                 if wp.static(moving):
                     v_rel = v_rel - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm)
-                acc = add_point(acc, depth, n, arm, v_rel, area_weight, cell_share, e_star, r, m_i, beta, mu,
-                                friction_speed)
+                acc = add_point(acc, depth, n, arm, v_rel, area_weight, cell_share, normal_b, cell, -1.0, e_star, r,
+                                m_i, beta, mu, friction_speed)
             if wp.static(meshes):  # the wall's own nodes near the particle, in the particle's SDF
                 if kind == WALL_MESH:
                     half = wall_half_thickness[w]
@@ -598,16 +652,19 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                             continue
                         outward = wp.quat_rotate(q, s.gradient / grad_len)  # out of the particle
                         cell_share = float(1.0)
+                        normal_b = wp.vec3(0.0)
                         if wp.static(patch):
-                            cell_share = patch_share(outward, wp.quat_rotate(q_w, wall_node_normal[node_first + index]))
+                            normal_b = wp.quat_rotate(q_w, wall_node_normal[node_first + index])
+                            cell_share = patch_share(outward, normal_b)
                         arm = rel + (0.5 * depth) * outward
                         v_rel = v_i
                         if wp.static(rotation):
                             v_rel = v_rel + wp.cross(w_i, arm)
                         if wp.static(moving):
                             v_rel = v_rel - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm)
-                        acc = add_point(acc, depth, -outward, arm, v_rel, area_weight, cell_share, e_star, r, m_i, beta,
-                                        mu, friction_speed)
+                        # a point (no cell): the tilt against the particle's faceted SDF would follow its facets
+                        acc = add_point(acc, depth, -outward, arm, v_rel, area_weight, cell_share, normal_b,
+                                        wp.vec2(0.0), 1.0, e_star, r, m_i, beta, mu, friction_speed)
             if reversed_count > 0:  # integer atomics: deterministic as they are
                 wp.atomic_add(reversed_out, 2, reversed_count)
                 wp.atomic_max(reversed_out, 3, i * wall_count + w + 1)
@@ -739,8 +796,8 @@ def wall_contacts(model, state, control, contacts, pipe) -> None:
                                  records, m.has_scales, m.idle_slots, m.has_worlds, pipe.device.is_cpu),
         dim=m.particle_count,
         inputs=[m.sdf_values, m.shape_sdf_offset, m.shape_sdf_dims, m.shape_sdf_origin, m.shape_sdf_dx,
-                m.shape_node_start, m.shape_node_count, m.node_position, m.node_area, m.node_normal,
-                m.shape_cluster_start, m.node_cluster_centre, m.node_cluster_radius,
+                m.shape_node_start, m.shape_node_count, m.node_position, m.node_area, m.node_normal, m.node_cell,
+                m.shape_cell_reach, m.shape_cluster_start, m.node_cluster_centre, m.node_cluster_radius,
                 m.particle_shape,
                 m.particle_material, m.particle_radius, m.particle_mass, m.particle_inv_inertia, m.particle_scale,
                 m.particle_world,

@@ -13,6 +13,7 @@ from .devices import resolve_device
 from .errors import InputError
 from .features import INFERRED, ContactReduction, Features
 from .kernels.broad_phase import grid_dim
+from .kernels.contact_model import PATCH_TILT_MAX
 from .kernels.pipeline import NODE_CLUSTER
 from .kernels.walls import WallKind
 from .materials import Material, damping_ratio, effective_modulus, effective_shear_modulus
@@ -759,6 +760,7 @@ class SceneBuilder:
         inscribed = []
         area_parts, normal_parts, volume_ids, textures, handles = [], [], [], [], []
         cluster_start, centre_parts, radius_parts = [], [], []
+        cell_parts, cell_reach = [], []
         sampler = feats.sampler.value
         offset = 0
         node_offset = 0
@@ -791,6 +793,9 @@ class SceneBuilder:
             node_parts.append(np.asarray(shape.nodes, dtype=np.float32)[order])
             area_parts.append(np.asarray(shape.node_areas, dtype=np.float32)[order])
             normal_parts.append(np.asarray(shape.node_normals, dtype=np.float32)[order])
+            cells = shape.node_cells
+            cell_parts.append(cells[order])
+            cell_reach.append(float(np.max(0.5 * float(PATCH_TILT_MAX) * cells[:, 0] - cells[:, 1], initial=0.0)))
             cluster_start.append(sum(len(c) for c in centre_parts))
             centre_parts.append(centres)
             radius_parts.append(radii)
@@ -863,6 +868,8 @@ class SceneBuilder:
             node_position=arr(np.concatenate(node_parts).astype(np.float32), wp.vec3),
             node_area=arr(np.concatenate(area_parts).astype(np.float32), float),
             node_normal=arr(np.concatenate(normal_parts).astype(np.float32), wp.vec3),
+            node_cell=arr(np.concatenate(cell_parts).astype(np.float32), wp.vec2),
+            shape_cell_reach=arr(np.asarray(cell_reach, dtype=np.float32), float),
             material_pair_e_star=arr(e_star.ravel().astype(np.float32), float),
             material_pair_damping=arr(damping.ravel().astype(np.float32), float),
             material_pair_friction=arr(friction.ravel().astype(np.float32), float),

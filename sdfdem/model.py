@@ -73,6 +73,12 @@ class Model:
     """Surface area each node stands for (a third of its triangles') [m^2], float32, same shape."""
     node_normal: wp.array
     """Outward unit normal of the surface at each node, in its body frame, vec3, same shape."""
+    node_cell: wp.array
+    """The patch model's cell of each node (:func:`sdfdem.shapes.surface_cells`): (side of its square [m],
+    0 on a crease or a corner; its mean height over the curved surface [m]), vec2, same shape."""
+    shape_cell_reach: wp.array
+    """How far outside the other body a shape's node may lie and its cell still touch it [m] (the
+    largest ``w tan(30 deg) / 2 - s`` of its cells), float32, shape (S,)."""
 
     # materials (pair tables, row-major over (material a, material b))
     material_pair_e_star: wp.array

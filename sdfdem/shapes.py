@@ -259,6 +259,15 @@ class Shape:
         return normals / np.linalg.norm(normals, axis=1, keepdims=True)
 
     @property
+    def node_cells(self) -> np.ndarray:
+        """Each node's cell as the patch model integrates it (:func:`surface_cells`), shape (N, 2): (side
+        of the square of its area [m], 0 on a crease or a corner; mean height of that tangent square over the
+        curved surface [m]). Zeros (points) for nodes other than the vertices."""
+        if self.nodes.shape != self.vertices.shape or not np.array_equal(self.nodes, self.vertices):
+            return np.zeros((self.node_count, 2))
+        return surface_cells(self.vertices, self.node_normals, self.node_areas, self.faces)
+
+    @property
     def largest_flat_area(self) -> float:
         """Area [m^2] of the shape's largest flat face: coplanar adjacent triangles together (trimesh's
         facets), or its largest triangle (the flat contact a face can make with a wall or a face)."""
@@ -447,6 +456,39 @@ def _build_sdf_grid(vertices, faces, origin, dx, dims, device, name="mesh") -> n
             "trimesh.boolean.union) or repair the mesh"
         )
     return values.numpy().reshape(nz, ny, nx).transpose(2, 1, 0).copy()
+
+
+#: A node whose normal is more than this (20 deg) off one of its triangles' stands on a crease or a corner:
+#: its cell is its point. A 162-node icosphere's triangles are about 10 deg off their corners' normals, the
+#: faces beside a cube's edge 45 deg off the edge's nodes.
+CELL_SMOOTH_ANGLE = np.radians(20.0)
+
+
+def surface_cells(positions: np.ndarray, normals: np.ndarray, areas: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """The patch model's cell of each surface node, shape (N, 2) [m]: (w, s) with w = sqrt(a) the side of the
+    square of the node's area a and s = kappa a / 12 the mean height of that tangent square over the surface,
+    kappa the surface's curvature at the node (the mean, over its triangles of ``triangles`` (F, 3), of the
+    angle between the node's normal and the triangle's over the distance to the triangle's centroid). A node
+    on a crease or a corner (a triangle's normal more than :data:`CELL_SMOOTH_ANGLE` off its own) gets
+    (0, 0): a point (``positions`` (N, 3) [m], ``normals`` (N, 3) unit, ``areas`` (N,) [m^2])."""
+    tri = np.asarray(triangles, dtype=np.int64)
+    corners = positions[tri]
+    face_normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    face_normal /= np.maximum(np.linalg.norm(face_normal, axis=1, keepdims=True), 1e-300)
+    centroid = corners.mean(axis=1)
+    n = len(positions)
+    sharpest, bend, degree = np.zeros(n), np.zeros(n), np.zeros(n)
+    for k in range(3):
+        node = tri[:, k]
+        angle = np.arccos(np.clip(np.einsum("ij,ij->i", normals[node], face_normal), -1.0, 1.0))
+        distance = np.maximum(np.linalg.norm(centroid - positions[node], axis=1), 1e-300)
+        np.maximum.at(sharpest, node, angle)
+        np.add.at(bend, node, angle / distance)
+        np.add.at(degree, node, 1.0)
+    kappa = bend / np.maximum(degree, 1.0)
+    smooth = (sharpest <= CELL_SMOOTH_ANGLE) & (degree > 0)
+    areas = np.asarray(areas, dtype=np.float64)
+    return np.stack([np.where(smooth, np.sqrt(areas), 0.0), np.where(smooth, kappa * areas / 12.0, 0.0)], axis=1)
 
 
 def node_clusters(nodes: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -157,14 +157,10 @@ def test_patch_model_rebounds_within_001_for_a_162_node_pair(e):
     assert patch_rebound(2, e, "pair", "soft-slow") == pytest.approx(e, abs=0.01)
 
 
-@pytest.mark.xfail(strict=False, reason="2.1 % slow at 2,562 nodes with e = 0.5 (0.3 % at 10,242 in "
-                   "benchmarks.contact_cases): the resting patch is smaller than a node cell, so the sphere rolls "
-                   "from vertex to vertex over bumps of the lattice's sagitta, and the dashpot takes energy at each; "
-                   "with a few points touching, the patch looks flat (V / (A d) near 1) and the dashpot is spread "
-                   "over the points, where it resists rolling")
 def test_patch_model_sphere_rolls_down_an_incline_at_its_rolling_acceleration():
     """2,562 nodes, mu = 0.5, e = 0.5: a = g sin(theta) m / (m + I / r^2) within 1 % (the normal-model
-    issue's target)."""
+    issue's target; measured 0.24 % slow, 2.1 % with the nodes as points, which hop over the node
+    lattice's bumps)."""
     from tests.test_friction import rolling_run
 
     a, expected, _, _ = rolling_run(20.0, 0.5, PATCH)
@@ -194,3 +190,49 @@ def test_patch_model_keeps_the_energy_of_counter_rotating_elastic_impacts(level,
     for seed in range(3):
         ratio, _ = spin_impact(level, "patch", seed)
         assert ratio == pytest.approx(1.0, abs=bound), (seed, ratio)
+
+
+def test_cells_are_flat_squares_on_faces_points_on_edges_and_follow_a_spheres_curvature():
+    """``Shape.node_cells``: a subdivided cube's face nodes are flat cells (sag 0) of side sqrt(a), its edge
+    and corner nodes points; an icosphere's every node a cell whose sag is kappa a / 12 with kappa = 1 / R
+    (its 12 five-fold vertices' estimate of kappa is 14 % high)."""
+    _, cube = flat_cube(2)
+    cells = cube.node_cells
+    normals = cube.node_normals
+    on_face = np.max(np.abs(normals), axis=1) > 1.0 - 1e-9  # a node normal along an axis: inside a face
+    assert np.all(cells[on_face, 0] == pytest.approx(np.sqrt(cube.node_areas[on_face])))
+    assert np.all(cells[on_face, 1] == 0.0)
+    assert np.all(cells[~on_face] == 0.0) and (~on_face).sum() == 98 - 54
+    for level in (2, 4):
+        sphere = Shape.icosphere(0.005, subdivisions=level, cells_across=16)
+        cells = sphere.node_cells
+        assert np.all(cells[:, 0] > 0.0)
+        ratio = cells[:, 1] / (sphere.node_areas / 0.005 / 12.0)
+        assert np.median(ratio) == pytest.approx(1.0, abs=0.01)
+        assert np.max(np.abs(ratio - 1.0)) < 0.15  # the 12 five-fold vertices: 14 % high
+
+
+def test_a_spheres_cells_roll_over_a_fifth_of_the_bumps_its_points_do():
+    """A 2,562-node sphere resting on a plane, turned across a node spacing (7 angles, rotation off): its
+    rest height varies by under 0.15 of its Hertz overlap with cells (0.093 measured over 21 angles in
+    benchmarks.cell_bumps) and by over 0.3 with its nodes as points (0.457)."""
+    from benchmarks.cell_bumps import R, rest_height
+
+    shape = Shape.icosphere(R, subdivisions=4, cells_across=32)
+    span = 2.0 * math.sqrt(float(np.mean(shape.node_areas))) / R
+    bumps = {}
+    for cells in (True, False):
+        heights = [rest_height(shape, float(a), cells)[0] for a in np.linspace(0.0, span, 7)]
+        bumps[cells] = float(np.ptp(heights))
+    weight = rest_height(shape, 0.0, True)[1] * 9.81
+    e_star = 1.0 / (2.0 * (1.0 - 0.25**2) / 1e7)
+    hertz = (9.0 * weight**2 / (16.0 * e_star**2 * R)) ** (1.0 / 3.0)
+    assert bumps[True] < 0.15 * hertz, bumps
+    assert bumps[False] > 0.3 * hertz, bumps
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_coarse_spheres_cells_keep_the_energy_of_an_elastic_impact_on_a_plane(seed):
+    """162 nodes, random orientation: the cells' tilt turns with the sphere, and the couple of its rate
+    keeps the force the energy's gradient (kinetic energy kept within 1 %; measured 1.0068 and 1.0001)."""
+    assert impact(2, "plane", seed)["kinetic_ratio"] == pytest.approx(1.0, abs=1e-2)
