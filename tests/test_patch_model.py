@@ -182,7 +182,7 @@ def test_patch_model_refuses_averaging_and_node_dashpots():
 def test_patch_model_keeps_the_energy_of_counter_rotating_elastic_impacts(level, bound):
     """Frictionless elastic spheres spinning at +-200 rad/s meet head-on (three random orientations): the
     patch model's force is the gradient of an energy of the poses, so the kinetic energy after the impact
-    is the energy before within 0.5 % at 162 nodes and 0.1 % at 642 (measured +0.29 % and +0.02 %; the
+    is the energy before within 0.5 % at 162 nodes and 0.1 % at 642 (measured +0.29 % and +0.03 %; the
     averaging rule gains 7.4 % and 0.7 %, and the earlier patch law, a force scaled by the sampled patch
     area, gained 3.1 % and 0.25 %)."""
     from benchmarks.spin_impacts import impact as spin_impact
