@@ -304,11 +304,10 @@ def patch_cell(depth: float, area: float, normal_a: wp.vec3, normal_b: wp.vec3, 
     (kappa a / 12), and tilted against the other surface (``normal_a``) by the angle between them, so its
     depth runs linearly across it, ``depth - cell[1] + t x`` for x in [-w/2, w/2], t the tilt's tangent
     (capped at :data:`PATCH_TILT_MAX`). A cell on a crease or a corner (width 0), or more than 60 deg off the
-    other surface, is its node's point. A curved
-    body's cells then enter and leave the contact as their corners cross the other surface, where its points
-    switched at the nodes. The tilt turns with the bodies: ``turn_t``, ``turn_q`` are the moments' rates with
-    a turn of the node's body (the other body's are their negatives), whose couple keeps the force the
-    gradient of the overlap energy."""
+    other surface, is its node's point. A curved body's cells then enter and leave the contact as their
+    corners cross the other surface, where its points switched at the nodes. The tilt turns with the bodies:
+    ``turn_t``, ``turn_q`` are the moments' rates with a turn of the node's body (a turn of the other body's
+    surface gives their negatives), whose couple keeps the force the gradient of the overlap energy."""
     out = PatchCell()
     dot = wp.dot(normal_a, normal_b)
     cos = wp.abs(dot)
