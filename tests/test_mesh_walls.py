@@ -202,3 +202,41 @@ def test_the_built_in_shells_face_outward():
     ring = annulus(0.01, 0.03, sections=64)
     assert np.all(ring.face_normals[:, 2] > 0.99)
     assert ring.area == pytest.approx(np.pi * (0.03**2 - 0.01**2), rel=4e-3)
+
+
+def test_a_sphere_set_on_a_solid_mesh_box_feels_no_sideways_push():
+    """The patch model's cells against a solid mesh: a sphere whose lowest node lies on the box's top face
+    (closest point at round-off distance, in no particular direction) is pushed along the face's normal
+    only: its sideways reaction stays below 1e-2 m g over the first steps (measured 1.2e-4 m g, from the wall's
+    nodes in the sphere's faceted SDF; a node on the surface once took the round-off direction as its normal
+    and its cell pushed the sphere sideways at twice its weight)."""
+    shape = Shape.icosphere(0.005, subdivisions=4, cells_across=32)
+    b = SceneBuilder(gravity=(0.0, 0.0, -9.81))
+    mat = Material(2000.0, 1e7, 0.25, restitution=0.5, friction=0.5)
+    b.add_particle(shape, mat, position=(0.0, 0.0, -float(shape.vertices[:, 2].min())))
+    b.add_mesh_wall(trimesh.creation.box(extents=(0.08, 0.02, 0.01)), mat, position=(0.03, 0.0, -0.005))
+    sim = b.build("cpu", dt=1e-5, features=Features(contact_model="patch"))
+    mg = float(sim.masses()[0]) * 9.81
+    for _ in range(20):
+        sim.step(1)
+        assert np.linalg.norm(sim.wall_reactions()[0, :2]) < 1e-2 * mg
+
+
+def test_a_sphere_rolls_down_a_mesh_floor_as_down_a_plane():
+    """2,562 nodes, 20 deg, mu = 0.5, e = 0.5, the patch model: on a solid mesh box the sphere's cells roll it
+    at its rolling acceleration within 1 % (measured 0.16 % slow; 1.2 % with its nodes as points)."""
+    shape = Shape.icosphere(0.005, subdivisions=4, cells_across=32)
+    theta = math.radians(20.0)
+    b = SceneBuilder(gravity=(9.81 * math.sin(theta), 0.0, -9.81 * math.cos(theta)))
+    mat = Material(2000.0, 1e7, 0.25, restitution=0.5, friction=0.5)
+    r = -float(shape.vertices[:, 2].min())
+    b.add_particle(shape, mat, position=(0.0, 0.0, r))
+    b.add_mesh_wall(trimesh.creation.box(extents=(0.08, 0.02, 0.01)), mat, position=(0.03, 0.0, -0.005))
+    sim = b.build("cpu", dt=1e-5, features=Features(contact_model="patch"))
+    sim.step(3_000)
+    v0, t0 = sim.velocities()[0][0], sim.time
+    sim.step(10_000)
+    a = (sim.velocities()[0][0] - v0) / (sim.time - t0)
+    m = sim.masses()[0]
+    inertia = float(sim.model.particle_inertia.numpy()[0][1])
+    assert a == pytest.approx(9.81 * math.sin(theta) * m / (m + inertia / r**2), rel=0.01)
