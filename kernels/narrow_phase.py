@@ -271,19 +271,11 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                     elastic_scale = float(1.0)
                     if wp.static(potential_normal):
                         elastic_scale = grad_len
-                    force_b = contact_force(
-                        depth,
-                        normal,
-                        elastic_scale,
-                        area_weight,
-                        v_rel,
-                        e_star,
-                        r_star,
-                        m_a * m_b / (m_a + m_b),
-                        material_pair_damping[mat],
-                        material_pair_friction[mat],
-                        friction_speed,
-                    )
+                    force_b = wp.vec3(0.0)
+                    if wp.static(not patch):  # (the patch model's point force is its moments' rate, below)
+                        force_b = contact_force(depth, normal, elastic_scale, area_weight, v_rel, e_star, r_star,
+                                                m_a * m_b / (m_a + m_b), material_pair_damping[mat],
+                                                material_pair_friction[mat], friction_speed)
                     if wp.static(patch):  # the rates of the overlap's two moments, along the normal
                         moments = patch_point(depth, area_weight)
                         force_b = (elastic_scale * moments[0]) * normal
