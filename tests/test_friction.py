@@ -16,15 +16,23 @@ G = 9.81
 
 
 def incline(theta_deg, shape, mu, *, restitution=0.3, rolling_friction=0.0, friction_model="spring",
-            height=None, velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), tilt=True, youngs=1e7):
-    """One particle resting on the floor z = 0, gravity tilted by theta towards +x."""
+            height=None, velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), tilt=True, youngs=1e7,
+            floor="plane"):
+    """One particle resting on the floor z = 0, gravity tilted by theta towards +x. ``floor``: "plane", or
+    "mesh" for the top face of a solid mesh box (8 x 2 x 1 cm, x from -1 to 7 cm)."""
     t = math.radians(theta_deg)
     b = SceneBuilder(gravity=(G * math.sin(t), 0.0, -G * math.cos(t)) if tilt else (0.0, 0.0, -G))
     mat = Material(2000.0, youngs, 0.25, restitution=restitution, friction=mu, rolling_friction=rolling_friction)
     lowest = -float(shape.vertices[:, 2].min())
     b.add_particle(shape, mat, position=(0.0, 0.0, lowest if height is None else height), velocity=velocity,
                    angular_velocity=angular_velocity)
-    b.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), mat, name="floor")
+    if floor == "mesh":
+        import trimesh
+
+        b.add_mesh_wall(trimesh.creation.box(extents=(0.08, 0.02, 0.01)), mat, position=(0.03, 0.0, -0.005),
+                        name="floor")
+    else:
+        b.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), mat, name="floor")
     return b, Features(friction_model=friction_model)
 
 
@@ -65,12 +73,13 @@ def test_block_above_its_friction_angle_slides_at_g_sin_minus_mu_cos(device, mu)
     assert a == pytest.approx(expected, rel=2e-3), f"a = {a:.5g} m/s^2 against {expected:.5g}"
 
 
-def rolling_run(theta, restitution, features=None):
-    """A 2,562-node sphere (r = 5 mm) on a slope of ``theta`` degrees with mu = 0.5, 0.03 s to start
-    rolling, then 0.1 s measured: (its acceleration down the slope, the rolling one of its own inertia
-    ``g sin(theta) m / (m + I / r^2)``, the simulator, the centre's height r over the floor)."""
+def rolling_run(theta, restitution, features=None, floor="plane"):
+    """A 2,562-node sphere (r = 5 mm) on a slope of ``theta`` degrees with mu = 0.5 (``floor`` as
+    :func:`incline`'s), 0.03 s to start rolling, then 0.1 s measured: (its acceleration down the slope, the
+    rolling one of its own inertia ``g sin(theta) m / (m + I / r^2)``, the simulator, the centre's height r
+    over the floor)."""
     shape = Shape.icosphere(0.005, subdivisions=4, cells_across=32)
-    b, scene_features = incline(theta, shape, 0.5, restitution=restitution)
+    b, scene_features = incline(theta, shape, 0.5, restitution=restitution, floor=floor)
     sim = b.build("cpu", dt=1e-5, features=features or scene_features)
     sim.step(3_000)
     v0, t0 = sim.velocities()[0][0], sim.time

@@ -224,19 +224,8 @@ def test_a_sphere_set_on_a_solid_mesh_box_feels_no_sideways_push():
 
 def test_a_sphere_rolls_down_a_mesh_floor_as_down_a_plane():
     """2,562 nodes, 20 deg, mu = 0.5, e = 0.5, the patch model: on a solid mesh box the sphere's cells roll it
-    at its rolling acceleration within 1 % (measured 0.16 % slow; 1.2 % with its nodes as points)."""
-    shape = Shape.icosphere(0.005, subdivisions=4, cells_across=32)
-    theta = math.radians(20.0)
-    b = SceneBuilder(gravity=(9.81 * math.sin(theta), 0.0, -9.81 * math.cos(theta)))
-    mat = Material(2000.0, 1e7, 0.25, restitution=0.5, friction=0.5)
-    r = -float(shape.vertices[:, 2].min())
-    b.add_particle(shape, mat, position=(0.0, 0.0, r))
-    b.add_mesh_wall(trimesh.creation.box(extents=(0.08, 0.02, 0.01)), mat, position=(0.03, 0.0, -0.005))
-    sim = b.build("cpu", dt=1e-5, features=Features(contact_model="patch"))
-    sim.step(3_000)
-    v0, t0 = sim.velocities()[0][0], sim.time
-    sim.step(10_000)
-    a = (sim.velocities()[0][0] - v0) / (sim.time - t0)
-    m = sim.masses()[0]
-    inertia = float(sim.model.particle_inertia.numpy()[0][1])
-    assert a == pytest.approx(9.81 * math.sin(theta) * m / (m + inertia / r**2), rel=0.01)
+    at its rolling acceleration within 1 % (measured 0.16 % slow)."""
+    from tests.test_friction import rolling_run
+
+    a, expected, _, _ = rolling_run(20.0, 0.5, Features(contact_model="patch"), floor="mesh")
+    assert a == pytest.approx(expected, rel=0.01), f"a = {a:.5g} m/s^2 against {expected:.5g}"
