@@ -335,12 +335,17 @@ def patch_cell(depth: float, area: float, normal_a: wp.vec3, normal_b: wp.vec3, 
         out.area = area
     else:
         out.area = area * wp.clamp(0.5 * (d + c) / c, 0.0, 1.0)
-    if not capped and sin > 1.0e-7:
-        # dc / d(turn of B about the unit axis n_B x n_A): c = w t / 2, t = sin / cos, d cos = sign(dot) sin
-        dc = -half * wp.sign(dot) / (cos * cos)
+    if sin > 1.0e-7:
+        # rates with a turn of B about the unit axis n_B x n_A, which raises dot by sin: the share (dot^2, in
+        # the area) by 2 sin / dot of itself, and the tilt's spread c = w t / 2 (t = sin / cos, d cos =
+        # sign(dot) sin) by dc, unless the tilt is capped
         unit = axis / sin
-        out.turn_t = (area * m3[1] / 3.0 * dc) * unit
-        out.turn_q = (0.5 * area * m2[1] * dc) * unit
+        da = 2.0 * sin / dot
+        dc = float(0.0)
+        if not capped:
+            dc = -half * wp.sign(dot) / (cos * cos)
+        out.turn_t = (area * (da * m3[0] + m3[1] * dc) / 3.0) * unit
+        out.turn_q = (0.5 * area * (da * m2[0] + m2[1] * dc)) * unit
     return out
 
 

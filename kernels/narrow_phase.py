@@ -286,6 +286,18 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                             u_t_b = u_t_b + wp.cross(arm_b, unit_b)
                         e_sum = e_sum + moments[2]  # the moment T, in the energy's slot
                         q_sum = q_sum + moments[3]  # the moment Q
+                        if wp.static(rotation):
+                            # the share (n_A . n_B)^2 turns with the bodies: turning B about n_B x n_A raises
+                            # n_A . n_B by sin, its point's moments by 2 sin / (n_A . n_B) of themselves; turning
+                            # A turns n_A back (the couple on A the opposite one)
+                            turn = wp.cross(normal_b, normal)
+                            cos_ab = wp.dot(normal, normal_b)
+                            if wp.abs(cos_ab) > 1.0e-6:
+                                rate = (2.0 / cos_ab) * turn  # its sin times the unit axis
+                                t_b_sum = t_b_sum - moments[2] * rate
+                                t_a_sum = t_a_sum + moments[2] * rate
+                                u_t_b = u_t_b - moments[3] * rate
+                                u_t_a = u_t_a + moments[3] * rate
                     f_sum = f_sum + force_b
                     if wp.static(rotation):
                         t_a_sum = t_a_sum + wp.cross(arm_a, -force_b)

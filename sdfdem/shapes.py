@@ -267,6 +267,26 @@ class Shape:
             return np.zeros((self.node_count, 2))
         return surface_cells(self.vertices, self.node_normals, self.node_areas, self.faces)
 
+    def wall_support(self, direction, cells: bool = False) -> float:
+        """How far [m] the body reaches from its centre along the body-frame ``direction`` (3,) toward a plane
+        wall: its farthest node, or with ``cells`` (the patch model against walls) the farthest corner of a
+        node's cell tilted against the plane (:func:`surface_cells`, ``kernels.contact_model.patch_cell``:
+        ``x.u - s + (w / 2) tan(phi)``, phi the node normal's angle to ``u``, the tilt capped at 30 deg, nodes
+        more than 60 deg off as points). A smooth body's cells stand for its smooth surface, which lies outside
+        its polyhedron's facets: a body placed by its nodes alone starts in contact under the cells."""
+        from .kernels.contact_model import PATCH_TILT_MAX
+
+        u = np.asarray(direction, dtype=np.float64)
+        u = u / np.linalg.norm(u)
+        reach = self.nodes @ u
+        if cells:
+            w, sag = self.node_cells.T
+            cos = self.node_normals @ u
+            tilt = np.sqrt(np.maximum(1.0 - cos * cos, 0.0)) / np.maximum(cos, 1e-6)
+            cell = (w > 0.0) & (cos >= 0.5)
+            reach = np.where(cell, reach - sag + 0.5 * w * np.minimum(tilt, float(PATCH_TILT_MAX)), reach)
+        return float(np.max(reach))
+
     @property
     def largest_flat_area(self) -> float:
         """Area [m^2] of the shape's largest flat face: coplanar adjacent triangles together (trimesh's

@@ -178,13 +178,13 @@ def test_patch_model_refuses_averaging_and_node_dashpots():
     assert Features().reduction.value == "average"
 
 
-@pytest.mark.parametrize("level, bound", [(2, 5e-3), (3, 1e-3)])
+@pytest.mark.parametrize("level, bound", [(2, 5e-4), (3, 5e-4)])
 def test_patch_model_keeps_the_energy_of_counter_rotating_elastic_impacts(level, bound):
     """Frictionless elastic spheres spinning at +-200 rad/s meet head-on (three random orientations): the
-    patch model's force is the gradient of an energy of the poses, so the kinetic energy after the impact
-    is the energy before within 0.5 % at 162 nodes and 0.1 % at 642 (measured +0.29 % and +0.03 %; the
-    averaging rule gains 7.4 % and 0.7 %, and the earlier patch law, a force scaled by the sampled patch
-    area, gained 3.1 % and 0.25 %)."""
+    patch model's force is the gradient of an energy of the poses, the couple of each point's share
+    included, so the kinetic energy after the impact is the energy before within 0.05 % at 162 and 642
+    nodes (measured within 7e-5; without the share's couple +0.29 % and +0.03 %; the averaging rule gains
+    7.4 % and 0.7 %, and the earlier patch law, a force scaled by the sampled patch area, 3.1 % and 0.25 %)."""
     from benchmarks.spin_impacts import impact as spin_impact
 
     for seed in range(3):
@@ -231,8 +231,41 @@ def test_a_spheres_cells_roll_over_a_fifth_of_the_bumps_its_points_do():
     assert bumps[False] > 0.3 * hertz, bumps
 
 
-@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("seed", [0, 3])
 def test_a_coarse_spheres_cells_keep_the_energy_of_an_elastic_impact_on_a_plane(seed):
-    """162 nodes, random orientation: the cells' tilt turns with the sphere, and the couple of its rate
-    keeps the force the energy's gradient (kinetic energy kept within 1 %; measured 1.0068 and 1.0001)."""
-    assert impact(2, "plane", seed)["kinetic_ratio"] == pytest.approx(1.0, abs=1e-2)
+    """162 nodes, random orientation: the cells' tilt and share turn with the sphere, and the couple of
+    their rates keeps the force the energy's gradient (kinetic energy kept within 0.1 %; measured 1.0000 over
+    four seeds, from 1.0068 and 1.0178 for seeds 0 and 3 when the scene placed the sphere by its nodes and
+    its cells started in contact)."""
+    assert impact(2, "plane", seed)["kinetic_ratio"] == pytest.approx(1.0, abs=1e-3)
+
+
+def test_a_spheres_cells_reach_its_smooth_surface_toward_a_wall_and_wall_support_says_how_far():
+    """``Shape.wall_support(u, cells=True)``: a 162-node sphere's cells stand for its smooth surface, so
+    toward a wall they reach the sphere within a flat cell's overshoot (about kappa w^2 / 24: 0.3 % of R for
+    w = 0.28 R; up to 0.44 % measured) or its sag below a node that faces the wall (0.38 %), where its
+    farthest node lies up to 4 % inside (between vertices). Set on a plane at its nodes' reach it starts with
+    stored energy; at its cells' reach, with none."""
+    from sdfdem.transforms import random_quaternion, rotate
+
+    rng = np.random.default_rng(3)
+    r = 0.01
+    shape = Shape.icosphere(r, subdivisions=2, cells_across=32)
+    for _ in range(8):
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        assert shape.wall_support(u, cells=True) == pytest.approx(r, rel=6e-3)
+    q = random_quaternion(rng)
+    down = rotate(np.array([q[0], q[1], q[2], -q[3]]), np.array([[0.0, 0.0, -1.0]]))[0]  # world -z, body frame
+    assert shape.wall_support(down) < shape.wall_support(down, cells=True)
+    stored = {}
+    for cells in (False, True):
+        b = SceneBuilder()
+        s = b.add_shape(shape)
+        m = b.add_material(Material(1000.0, 1e7, 0.3, restitution=1.0))
+        b.add_particle(s, m, position=(0.0, 0.0, shape.wall_support(down, cells=cells) + 1e-9), orientation=q)
+        b.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), m)
+        sim = b.build(device="cpu", dt=1e-6, features=Features(contact_model="patch", track_energy=True))
+        sim.step(1)
+        stored[cells] = sim.energies()["elastic"]
+    assert stored[False] > 0.0 and stored[True] == 0.0, stored

@@ -94,7 +94,9 @@ class CollisionScene(Scene):
         else:
             rng = np.random.default_rng(options.seed)
             q_left, q_right = random_quaternion(rng), random_quaternion(rng)
-        reach_left = _extent_along_x(shape, q_left, +1.0)
+        # against a wall under the patch model the sphere's nodes are cells, whose corners reach past its nodes
+        cells = options.contact_model == "patch" and options.against in ("plane", "mesh")
+        reach_left = _extent_along_x(shape, q_left, +1.0, cells)
         reach_right = _extent_along_x(shape, q_right, -1.0)
         from sdfdem.builder import SceneBuilder
 
@@ -246,9 +248,11 @@ class CollisionScene(Scene):
         plot_collision_energy(metrics, path)
 
 
-def _extent_along_x(shape: Shape, quat: np.ndarray, sign: float) -> float:
-    """Distance from the centre to the body's extreme vertex in direction ``sign * x``."""
-    return float(np.max(sign * rotate(quat, shape.vertices)[:, 0]))
+def _extent_along_x(shape: Shape, quat: np.ndarray, sign: float, cells: bool = False) -> float:
+    """Distance from the centre to the body's extreme node in direction ``sign * x`` (with ``cells``: to its
+    farthest cell corner against a wall across x, :meth:`Shape.wall_support`)."""
+    axis = rotate(np.array([quat[0], quat[1], quat[2], -quat[3]]), np.array([[sign, 0.0, 0.0]]))[0]
+    return shape.wall_support(axis, cells)
 
 
 SCENE = CollisionScene
