@@ -109,13 +109,12 @@ drum)  # a 0.3 m drum of 10,060 spheres (r 2.5 mm, 162 nodes) over rotation spee
 r = measure(lambda d: granular_pack(10060, 'sphere', size=0.005, spacing=1.001, jitter=0.0), 'cuda'); \
 json.dump(r, open('$runs/box_10060_cuda.json', 'w'), indent=1)"
   tar -czf "$out/drum.tgz" -C "$runs" . ;;
-speed-baseline)  # issue 16's figures on the installed Warp: the suite, Warp's example_dem at 1e3..1e6, the dense probe
-  runs=$(mktemp -d)
-  python3 -m benchmarks run --device cuda --out "$runs/suite" 2>&1 | tail -20
-  python3 -m benchmarks.peers --device cuda --out "$runs/peers" 2>&1 | tail -6
-  python3 -m benchmarks.probe --device cuda --n 100000 1000000 --kind ellipsoid --settle 6000 --steps 300 \
-    > "$runs/probe_ellipsoid_dense_cuda.jsonl" 2>&1; tail -2 "$runs/probe_ellipsoid_dense_cuda.jsonl"
-  tar -czf "$out/speed_baseline.tgz" -C "$runs" . ;;
+speed-baseline)  # issue 16's figures on the installed Warp: the suite, Warp's example_dem at 1e3..1e6, the dense probe;
+  # each capped so the three fit one call, each writing under $OUT as it goes (a capped suite keeps its finished rows)
+  timeout 250 python3 -m benchmarks run --device cuda --out "$out/suite" 2>&1 | tail -20
+  timeout 150 python3 -m benchmarks.peers --device cuda --out "$out/peers" 2>&1 | tail -6
+  timeout 170 python3 -m benchmarks.probe --device cuda --n 100000 1000000 --kind ellipsoid --settle 6000 --steps 300 \
+    > "$out/probe_ellipsoid_dense_cuda.jsonl" 2>&1; tail -2 "$out/probe_ellipsoid_dense_cuda.jsonl" ;;
 clusters)  # the narrow phase's node clusters on CUDA: step times and the dense 1e6-ellipsoid probe, this tree
   # against OLD_TREE (bash benchmarks/make_old_tree.sh f953189 OLD_TREE: the tree before them), same call
   [ -n "$old" ] || { echo "clusters needs OLD_TREE"; exit 2; }
