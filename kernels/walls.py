@@ -48,6 +48,7 @@ from ..restitution import EXPONENT_STEP, EXPONENTS
 from .contact_model import (
     PATCH_TILT_MAX,
     PatchCell,
+    cell_tangents,
     make_contact_elastic,
     make_contact_energy,
     make_contact_force,
@@ -66,6 +67,7 @@ from .contact_model import (
     patch_share,
     patch_stiffness,
     spread_share,
+    sub_cell,
 )
 from .pipeline import NODE_CLUSTER, module_options
 from .sdf import sdf_sample
@@ -405,6 +407,28 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
     cluster_size = NODE_CLUSTER
     exponent_count, exponent_first, exponent_step = len(EXPONENTS), float(EXPONENTS[0]), EXPONENT_STEP
     pair_law = make_pair_law(f.damping, rolling)
+    split = f.cell_split if patch else 1  # a curved cell is integrated as split x split cells
+    split_cells = split * split
+
+    @wp.func
+    def point_in_wall(kind: int, p_rel: wp.vec3, plane_normal: wp.vec3, q_w: wp.quat, half_extent: wp.vec3,
+                      mesh: wp.uint64, half_thickness: float, side: float, reach: float,
+                      face_boundary: wp.array(dtype=int), face_first: int) -> WallContact:
+        """Depth and push direction (world axes) of a particle's surface point at ``p_rel`` from the wall's
+        position: a plane's, a box's (:func:`box_contact`) or a mesh wall's (:func:`mesh_contact`)."""
+        out = WallContact()
+        out.depth = -wp.dot(p_rel, plane_normal)
+        out.normal = plane_normal
+        if wp.static(boxes):
+            if kind == WALL_BOX:
+                out = box_contact(p_rel, q_w, half_extent)
+        if wp.static(meshes):
+            if kind == WALL_MESH:
+                c = mesh_contact(mesh, wp.quat_rotate_inv(q_w, p_rel), half_thickness, side, reach, face_boundary,
+                                 face_first)
+                out.depth = c.depth
+                out.normal = wp.quat_rotate(q_w, c.normal)
+        return out
 
     @wp.kernel(enable_backward=False, module="unique", module_options=module_options(deterministic, records_per_thread))
     def wall_contacts(
@@ -560,28 +584,25 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                 if wp.static(scaled):
                     node_body = s_i * node_body
                 node_arm = wp.quat_rotate(q, node_body)  # node - particle centre
-                depth = float(0.0)
-                n = wall_normal[w]
                 area_weight = float(0.0)
                 if wp.static(weighted):
                     area_weight = node_area[first + k]  # one-way for planes and boxes: all of the node's area
                     if wp.static(scaled):
                         area_weight = area_weight * s_i * s_i
-                if kind == WALL_PLANE:
-                    depth = -wp.dot(centre_rel + node_arm, n)
+                    if wp.static(meshes):
+                        if kind == WALL_MESH:
+                            area_weight = 0.5 * area_weight  # sampled both ways, as particle pairs
+                c = point_in_wall(kind, centre_rel + node_arm, wall_normal[w], q_w, wall_half_extent[w], wall_mesh[w],
+                                  wall_half_thickness[w], side, MESH_NODE_REACH * r, wall_face_boundary,
+                                  wall_face_start[w])
+                depth = c.depth
+                n = c.normal
                 if wp.static(boxes):
-                    if kind == WALL_BOX:
-                        c = box_contact(centre_rel + node_arm, q_w, wall_half_extent[w])
-                        depth = c.depth
-                        n = c.normal
-                if wp.static(meshes):
-                    if kind == WALL_MESH:
-                        c = mesh_contact(wall_mesh[w], wp.quat_rotate_inv(q_w, centre_rel + node_arm),
-                                         wall_half_thickness[w], side, MESH_NODE_REACH * r, wall_face_boundary,
-                                         wall_face_start[w])
-                        depth = c.depth
-                        n = wp.quat_rotate(q_w, c.normal)
-                        area_weight = 0.5 * area_weight  # sampled both ways, as particle pairs
+                    if kind == WALL_BOX:  # pushed out of the far face, with the particle's centre beyond the near one
+                        push = wp.quat_rotate_inv(q_w, n)
+                        reach = wp.dot(wp.vec3(wp.abs(push[0]), wp.abs(push[1]), wp.abs(push[2])), wall_half_extent[w])
+                        if wp.dot(push, wp.quat_rotate_inv(q_w, centre_rel)) < -reach and depth > 0.0:
+                            reversed_count = reversed_count + 1
                 cell_share = float(1.0)
                 normal_b = wp.vec3(0.0)
                 cell = wp.vec2(0.0)
@@ -589,6 +610,29 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                     cell = node_cell[first + k]
                     if wp.static(scaled):
                         cell = s_i * cell
+                    if wp.static(split > 1):
+                        if cell[1] > 0.0:  # a curved cell, split on its paraboloid (sdfdem.shapes.cell_reach)
+                            if depth <= -(0.75 * cell[0] + 3.0 * cell[1]) or wp.length_sq(n) == 0.0:
+                                continue  # too far for any of its cells to reach in (or beyond a mesh's query)
+                            frame = cell_tangents(node_normal[first + k])
+                            for sub in range(wp.static(split_cells)):
+                                sc = sub_cell(node_body, frame, cell, wp.static(split), sub)
+                                arm_s = wp.quat_rotate(q, sc.position)
+                                cs = point_in_wall(kind, centre_rel + arm_s, wall_normal[w], q_w, wall_half_extent[w],
+                                                   wall_mesh[w], wall_half_thickness[w], side, MESH_NODE_REACH * r,
+                                                   wall_face_boundary, wall_face_start[w])
+                                normal_s = wp.quat_rotate(q, sc.normal)
+                                arm_c = arm_s + (0.5 * cs.depth) * cs.normal  # contact point - particle centre
+                                v_s = v_i
+                                if wp.static(rotation):
+                                    v_s = v_s + wp.cross(w_i, arm_c)
+                                if wp.static(moving):
+                                    v_s = v_s - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm_c)
+                                acc = add_point(acc, cs.depth, cs.normal, arm_c, v_s,
+                                                area_weight / float(wp.static(split_cells)),
+                                                patch_share(cs.normal, normal_s), normal_s, sc.cell, -1.0, e_star,
+                                                r, m_i, beta, mu, friction_speed)
+                            continue
                     if depth <= cell[1] - 0.5 * PATCH_TILT_MAX * cell[0]:
                         continue
                     normal_b = wp.quat_rotate(q, node_normal[first + k])
@@ -596,12 +640,6 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                 else:
                     if depth <= 0.0:
                         continue
-                if wp.static(boxes):
-                    if kind == WALL_BOX:  # pushed out of the far face, with the particle's centre beyond the near one
-                        push = wp.quat_rotate_inv(q_w, n)
-                        reach = wp.dot(wp.vec3(wp.abs(push[0]), wp.abs(push[1]), wp.abs(push[2])), wall_half_extent[w])
-                        if wp.dot(push, wp.quat_rotate_inv(q_w, centre_rel)) < -reach and depth > 0.0:
-                            reversed_count = reversed_count + 1
                 arm = node_arm + (0.5 * depth) * n  # contact point - particle centre
                 v_rel = v_i
                 if wp.static(rotation):

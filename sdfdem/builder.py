@@ -13,7 +13,6 @@ from .devices import resolve_device
 from .errors import InputError
 from .features import INFERRED, ContactReduction, Features
 from .kernels.broad_phase import grid_dim
-from .kernels.contact_model import PATCH_TILT_MAX
 from .kernels.pipeline import NODE_CLUSTER
 from .kernels.walls import WallKind
 from .materials import Material, damping_ratio, effective_modulus, effective_shear_modulus
@@ -22,7 +21,7 @@ from .model import Contacts, Control, Model, State
 from .motion import STILL, WallMotion
 from .restitution import EXPONENTS, damping_ratios
 from .sdf_samplers import make_texture, make_volume
-from .shapes import Shape, node_clusters
+from .shapes import Shape, node_cell_reach, node_clusters
 from .transforms import quat_to_matrix
 
 #: Default regularisation speed of Coulomb friction (eq. 17) [m/s]; the paper does not state its value.
@@ -795,7 +794,7 @@ class SceneBuilder:
             normal_parts.append(np.asarray(shape.node_normals, dtype=np.float32)[order])
             cells = shape.node_cells
             cell_parts.append(cells[order])
-            cell_reach.append(float(np.max(0.5 * float(PATCH_TILT_MAX) * cells[:, 0] - cells[:, 1], initial=0.0)))
+            cell_reach.append(float(np.max(node_cell_reach(cells, feats.cell_split), initial=0.0)))
             cluster_start.append(sum(len(c) for c in centre_parts))
             centre_parts.append(centres)
             radius_parts.append(radii)

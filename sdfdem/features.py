@@ -97,6 +97,8 @@ class SdfSampler(enum.Enum):
 
 #: Features that None leaves to be inferred from the scene's data.
 INFERRED = ("gravity", "damping", "friction", "rolling", "walls")
+#: Largest ``Features.cell_split`` (its cells cost cell_split^2 evaluations per touching node).
+MAX_CELL_SPLIT = 8
 
 
 @dataclass(frozen=True)
@@ -129,6 +131,9 @@ class Features:
     """Accumulate the elastic (Hertz) energy of all contacts every step."""
     track_max_depth: bool = False
     """Keep the largest contact depth seen since the last reset."""
+    cell_split: int = 3
+    """Under the patch model, a particle node's curved cell against a wall is integrated as ``cell_split`` x
+    ``cell_split`` smaller cells on the node's osculating paraboloid (1: the node's one flat tilted cell)."""
 
     def __post_init__(self):
         enums = (("reduction", ContactReduction), ("normal_force", NormalForce), ("contact_model", ContactModel),
@@ -147,6 +152,11 @@ class Features:
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name in dict(enums):
+                continue
+            if f.name == "cell_split":
+                if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_CELL_SPLIT:
+                    raise InputError(f"feature cell_split must be an integer from 1 to {MAX_CELL_SPLIT} (the cells per "
+                                     f"side of a node's curved cell against a wall), got {value!r}")
                 continue
             inferable = f.name in INFERRED
             if not (isinstance(value, bool) or (inferable and value is None)):

@@ -245,8 +245,10 @@ class Shape:
 
     @property
     def node_normals(self) -> np.ndarray:
-        """Outward unit surface normal at each node, body frame, shape (N, 3): the area-weighted normal
-        of the faces around a vertex node, the normal of the nearest face for any other node."""
+        """Outward unit surface normal at each node, body frame, shape (N, 3): at a vertex node on a curved
+        part of the surface the normal of the sphere that best fits its ring of neighbours
+        (:func:`osculating_normals`), at other vertex nodes (flat, creases, corners) the area-weighted normal of
+        the faces around it, the normal of the nearest face for any other node."""
         tri = self.vertices[self.faces]
         weighted = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # face normal x twice its area
         if self.nodes.shape == self.vertices.shape and np.array_equal(self.nodes, self.vertices):
@@ -256,7 +258,10 @@ class Shape:
         else:
             _, _, face = trimesh.proximity.closest_point(self.trimesh, self.nodes)
             normals = weighted[face]
-        return normals / np.linalg.norm(normals, axis=1, keepdims=True)
+        normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+        if self.nodes.shape == self.vertices.shape and np.array_equal(self.nodes, self.vertices):
+            normals = osculating_normals(self.vertices, self.faces, normals)
+        return normals
 
     @property
     def node_cells(self) -> np.ndarray:
@@ -267,25 +272,34 @@ class Shape:
             return np.zeros((self.node_count, 2))
         return surface_cells(self.vertices, self.node_normals, self.node_areas, self.faces)
 
-    def wall_support(self, direction, cells: bool = False) -> float:
+    def wall_support(self, direction, cells: bool = False, split: int = 1) -> float:
         """How far [m] the body reaches from its centre along the body-frame ``direction`` (3,) toward a plane
         wall: its farthest node, or with ``cells`` (the patch model against walls) the farthest corner of a
         node's cell tilted against the plane (:func:`surface_cells`, ``kernels.contact_model.patch_cell``:
-        ``x.u - s + (w / 2) tan(phi)``, phi the node normal's angle to ``u``, the tilt capped at 30 deg, nodes
-        more than 60 deg off as points). A smooth body's cells stand for its smooth surface, which lies outside
-        its polyhedron's facets: a body placed by its nodes alone starts in contact under the cells."""
+        ``x.u - s + (w / 2) tan(phi)``, phi the cell normal's angle to ``u``, the tilt capped at 30 deg, cells
+        more than 60 deg off as points), a curved cell split ``split`` x ``split`` (``Features.cell_split``,
+        :func:`sub_cells`). A smooth body's cells stand for its smooth surface, which lies outside its
+        polyhedron's facets: a body placed by its nodes alone may start in contact under the cells."""
         from .kernels.contact_model import PATCH_TILT_MAX
 
         u = np.asarray(direction, dtype=np.float64)
         u = u / np.linalg.norm(u)
         reach = self.nodes @ u
-        if cells:
-            w, sag = self.node_cells.T
-            cos = self.node_normals @ u
-            tilt = np.sqrt(np.maximum(1.0 - cos * cos, 0.0)) / np.maximum(cos, 1e-6)
-            cell = (w > 0.0) & (cos >= 0.5)
-            reach = np.where(cell, reach - sag + 0.5 * w * np.minimum(tilt, float(PATCH_TILT_MAX)), reach)
-        return float(np.max(reach))
+        if not cells:
+            return float(np.max(reach))
+        points, normals, cell = self.nodes[:, None, :], self.node_normals[:, None, :], self.node_cells[:, None, :]
+        node_cells = self.node_cells
+        if split > 1:
+            sp, sn, sc = sub_cells(self.nodes, self.node_normals, node_cells, split)
+            curved = node_cells[:, 1] > 0.0
+            points = np.where(curved[:, None, None], sp, points)
+            normals = np.where(curved[:, None, None], sn, normals)
+            cell = np.where(curved[:, None, None], sc, cell)
+        w, sag = cell[..., 0], cell[..., 1]
+        cos = normals @ u
+        tilt = np.sqrt(np.maximum(1.0 - cos * cos, 0.0)) / np.maximum(cos, 1e-6)
+        corner = points @ u - sag + 0.5 * w * np.minimum(tilt, float(PATCH_TILT_MAX))
+        return float(np.max(np.where((w > 0.0) & (cos >= 0.5), corner, points @ u)))
 
     @property
     def largest_flat_area(self) -> float:
@@ -487,28 +501,97 @@ CELL_SMOOTH_ANGLE = np.radians(20.0)
 def surface_cells(positions: np.ndarray, normals: np.ndarray, areas: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """The patch model's cell of each surface node, shape (N, 2) [m]: (w, s) with w = sqrt(a) the side of the
     square of the node's area a and s = kappa a / 12 the mean height of that tangent square over the surface,
-    kappa the surface's curvature at the node (the mean, over its triangles of ``triangles`` (F, 3), of the
-    angle between the node's normal and the triangle's over the distance to the triangle's centroid). A node
+    kappa the surface's curvature at the node (the mean, over its triangles of ``triangles`` (F, 3) and their
+    two edges d from the node, of the normal curvature along the edge, ``2 n . (-d) / |d|^2``: 1 / R for
+    vertices on a sphere). A node
     on a crease or a corner (a triangle's normal more than :data:`CELL_SMOOTH_ANGLE` off its own) gets
     (0, 0): a point (``positions`` (N, 3) [m], ``normals`` (N, 3) unit, ``areas`` (N,) [m^2])."""
     tri = np.asarray(triangles, dtype=np.int64)
     corners = positions[tri]
     face_normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     face_normal /= np.maximum(np.linalg.norm(face_normal, axis=1, keepdims=True), 1e-300)
-    centroid = corners.mean(axis=1)
     n = len(positions)
     sharpest, bend, degree = np.zeros(n), np.zeros(n), np.zeros(n)
     for k in range(3):
         node = tri[:, k]
         angle = np.arccos(np.clip(np.einsum("ij,ij->i", normals[node], face_normal), -1.0, 1.0))
-        distance = np.maximum(np.linalg.norm(centroid - positions[node], axis=1), 1e-300)
         np.maximum.at(sharpest, node, angle)
-        np.add.at(bend, node, angle / distance)
-        np.add.at(degree, node, 1.0)
-    kappa = bend / np.maximum(degree, 1.0)
+        for other in (tri[:, (k + 1) % 3], tri[:, (k + 2) % 3]):
+            edge = positions[node] - positions[other]
+            np.add.at(bend, node, 2.0 * np.einsum("ij,ij->i", normals[node], edge)
+                      / np.maximum(np.einsum("ij,ij->i", edge, edge), 1e-300))
+            np.add.at(degree, node, 1.0)
+    kappa = np.maximum(bend / np.maximum(degree, 1.0), 0.0)
     smooth = (sharpest <= CELL_SMOOTH_ANGLE) & (degree > 0)
     areas = np.asarray(areas, dtype=np.float64)
     return np.stack([np.where(smooth, np.sqrt(areas), 0.0), np.where(smooth, kappa * areas / 12.0, 0.0)], axis=1)
+
+
+def osculating_normals(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Each vertex's normal from the sphere that best fits its ring of neighbours, shape (V, 3): the least
+    squares ``m`` of ``m . d_j = -|d_j|^2 / 2`` over the edges d_j to its neighbours (``m = kappa n`` for a
+    sphere of curvature kappa tangent at the vertex), where the ring is curved and the fit close (residual
+    under 5 % of the right side's norm, within 10 deg of ``normals``, the area-weighted ones (V, 3), which
+    stay elsewhere: flat rings, creases, corners). On a sphere's mesh it is the radial direction to round-off,
+    where the area-weighted normal of an irregular ring is off by up to 1.4 deg (162 vertices)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    edges = np.unique(np.sort(edges, axis=1), axis=0)
+    a_mat, b_vec, r2, count = np.zeros((len(v), 3, 3)), np.zeros((len(v), 3)), np.zeros(len(v)), np.zeros(len(v))
+    for node, other in ((edges[:, 0], edges[:, 1]), (edges[:, 1], edges[:, 0])):
+        d = v[other] - v[node]
+        rhs = -0.5 * np.einsum("ij,ij->i", d, d)
+        np.add.at(a_mat, node, d[:, :, None] * d[:, None, :])
+        np.add.at(b_vec, node, d * rhs[:, None])
+        np.add.at(r2, node, rhs * rhs)
+        np.add.at(count, node, 1.0)
+    m = np.einsum("nij,nj->ni", np.linalg.pinv(a_mat), b_vec)
+    residual2 = np.einsum("ni,nij,nj->n", m, a_mat, m) - 2.0 * np.einsum("ni,ni->n", m, b_vec) + r2
+    k = np.linalg.norm(m, axis=1)
+    n = m / np.maximum(k, 1e-300)[:, None]
+    good = ((count >= 3) & (k > 0.0) & (np.sqrt(np.maximum(residual2, 0.0)) <= 0.05 * np.sqrt(r2))
+            & (np.einsum("ij,ij->i", n, normals) >= np.cos(np.radians(10.0))))
+    return np.where(good[:, None], n, normals)
+
+
+def sub_cells(nodes: np.ndarray, normals: np.ndarray, cells: np.ndarray, split: int):
+    """Each node's cell split ``split`` x ``split`` on its osculating paraboloid, as the wall kernel does
+    (``kernels.contact_model.sub_cell``): positions (N, split^2, 3) [m], unit normals (N, split^2, 3) and
+    cells (N, split^2, 2) (side, sag) [m], from ``nodes`` (N, 3), unit ``normals`` (N, 3) and the nodes'
+    ``cells`` (N, 2) of :func:`surface_cells` (a node with sag 0 gives its flat cell's squares)."""
+    n = np.asarray(normals, dtype=np.float64)
+    axis = np.where(np.abs(n[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    t1 = np.cross(n, axis)
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(n, t1)
+    w, sag = np.asarray(cells, dtype=np.float64).T
+    kappa = np.where(w > 0.0, 12.0 * sag / np.maximum(w * w, 1e-300), 0.0)
+    side = w / split
+    k = np.arange(split * split)
+    xi = side[:, None] * ((k % split)[None, :] + 0.5) - 0.5 * w[:, None]
+    eta = side[:, None] * ((k // split)[None, :] + 0.5) - 0.5 * w[:, None]
+    drop = 0.5 * kappa[:, None] * (xi * xi + eta * eta)
+    pos = (np.asarray(nodes, dtype=np.float64)[:, None, :] + xi[..., None] * t1[:, None, :]
+           + eta[..., None] * t2[:, None, :] - drop[..., None] * n[:, None, :])
+    nrm = n[:, None, :] + kappa[:, None, None] * (xi[..., None] * t1[:, None, :] + eta[..., None] * t2[:, None, :])
+    nrm /= np.linalg.norm(nrm, axis=2, keepdims=True)
+    sub = np.stack([np.broadcast_to(side[:, None], xi.shape), np.broadcast_to((kappa * side * side / 12.0)[:, None],
+                                                                            xi.shape)], axis=2)
+    return pos, nrm, sub
+
+
+def node_cell_reach(cells: np.ndarray, split: int) -> np.ndarray:
+    """How far past its node a node's cell may touch a wall [m], shape (N,), the bound the wall kernel culls
+    with (``cells`` (N, 2) of :func:`surface_cells`): a flat tilted cell ``w tan(30 deg) / 2 - s``; a curved
+    cell split on its paraboloid (``split`` > 1) ``0.75 w + 3 s``, which bounds its cells' corners at any tilt
+    (within ``w / sqrt(2)`` of the node across it, and ``kappa w^2 / 4 = 3 s`` along its normal)."""
+    from .kernels.contact_model import PATCH_TILT_MAX
+
+    w, sag = np.asarray(cells, dtype=np.float64).T
+    flat = 0.5 * float(PATCH_TILT_MAX) * w - sag
+    if split > 1:
+        return np.where(sag > 0.0, 0.75 * w + 3.0 * sag, flat)
+    return flat
 
 
 def node_clusters(nodes: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

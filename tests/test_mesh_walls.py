@@ -224,7 +224,7 @@ def test_a_sphere_set_on_a_solid_mesh_box_feels_no_sideways_push():
 
 def test_a_sphere_rolls_down_a_mesh_floor_as_down_a_plane():
     """2,562 nodes, 20 deg, mu = 0.5, e = 0.5, the patch model: on a solid mesh box the sphere's cells roll it
-    at its rolling acceleration within 1 % (measured 0.16 % slow)."""
+    at its rolling acceleration within 1 % (measured 0.08 % slow; 0.16 % with one flat cell per node)."""
     from tests.test_friction import rolling_run
 
     a, expected, _, _ = rolling_run(20.0, 0.5, Features(contact_model="patch"), floor="mesh")

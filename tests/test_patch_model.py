@@ -159,12 +159,23 @@ def test_patch_model_rebounds_within_001_for_a_162_node_pair(e):
 
 def test_patch_model_sphere_rolls_down_an_incline_at_its_rolling_acceleration():
     """2,562 nodes, mu = 0.5, e = 0.5: a = g sin(theta) m / (m + I / r^2) within 1 % (the normal-model
-    issue's target; measured 0.24 % slow, 2.1 % with the nodes as points, which hop over the node
-    lattice's bumps)."""
+    issue's target; measured 0.12 % slow, 0.24 % with one flat cell per node, 2.1 % with the nodes as
+    points, which hop over the node lattice's bumps)."""
     from tests.test_friction import rolling_run
 
     a, expected, _, _ = rolling_run(20.0, 0.5, PATCH)
     assert a == pytest.approx(expected, rel=0.01), f"a = {a:.5g} m/s^2 against {expected:.5g}"
+
+
+@pytest.mark.parametrize("level", [2, 3])
+def test_coarse_spheres_split_cells_roll_down_an_incline_at_five_sevenths_g_sin(level):
+    """162 and 642 nodes, mu = 0.8, e = 0.5 (``benchmarks.contact_cases``' incline): the curved cells split
+    3 x 3 on the sphere's paraboloid roll it at (5/7) g sin 20 deg within 1 % (measured 0.11 % and 0.06 %;
+    with one flat cell per node 16.6 % and 2.5 % slow, over their bumps; the paper's rule 14.6 % and 8.1 %)."""
+    from benchmarks.contact_cases import incline_rolling
+
+    row = incline_rolling("cpu", level, "patch", 0.5)
+    assert row["error_value"] < 0.01, row
 
 
 def test_patch_model_refuses_averaging_and_node_dashpots():
@@ -195,7 +206,8 @@ def test_patch_model_keeps_the_energy_of_counter_rotating_elastic_impacts(level,
 def test_cells_are_flat_squares_on_faces_points_on_edges_and_follow_a_spheres_curvature():
     """``Shape.node_cells``: a subdivided cube's face nodes are flat cells (sag 0) of side sqrt(a), its edge
     and corner nodes points; an icosphere's every node a cell whose sag is kappa a / 12 with kappa = 1 / R
-    (its 12 five-fold vertices' estimate of kappa is 14 % high)."""
+    within 1 % (the normal curvature along its edges; 0.4 % measured), its normal the radial direction
+    (the osculating sphere of its ring of neighbours)."""
     _, cube = flat_cube(2)
     cells = cube.node_cells
     normals = cube.node_normals
@@ -209,7 +221,9 @@ def test_cells_are_flat_squares_on_faces_points_on_edges_and_follow_a_spheres_cu
         assert np.all(cells[:, 0] > 0.0)
         ratio = cells[:, 1] / (sphere.node_areas / 0.005 / 12.0)
         assert np.median(ratio) == pytest.approx(1.0, abs=0.01)
-        assert np.max(np.abs(ratio - 1.0)) < 0.15  # the 12 five-fold vertices: 14 % high
+        assert np.max(np.abs(ratio - 1.0)) < 0.01
+        radial = sphere.nodes / np.linalg.norm(sphere.nodes, axis=1, keepdims=True)
+        assert np.min(np.sum(sphere.node_normals * radial, axis=1)) > np.cos(np.radians(0.01))
 
 
 def test_a_spheres_cells_roll_over_a_fifth_of_the_bumps_its_points_do():

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sdfdem.app.scene import MAX_CELLS_ACROSS, Scene, SceneOptions, option
-from sdfdem.features import ContactModel, ContactReduction, Features, NormalForce, SdfSampler
+from sdfdem.features import MAX_CELL_SPLIT, ContactModel, ContactReduction, Features, NormalForce, SdfSampler
 from sdfdem.materials import Material, effective_modulus
 from sdfdem.shapes import Shape
 from sdfdem.transforms import quat_from_euler_deg, random_quaternion, rotate
@@ -75,6 +75,8 @@ class CollisionOptions(SceneOptions):
     against: str = option("particle", "head-on against an equal particle (default), or one particle against a plane "
                           "wall or a mesh wall (an open square, sampled both ways)",
                           choices=["particle", "plane", "mesh"])
+    cell_split: int = option(3, "patch model against a wall: a node's curved cell as N x N cells (1: one flat cell)",
+                             low=1, high=MAX_CELL_SPLIT)
 
 
 class CollisionScene(Scene):
@@ -96,7 +98,7 @@ class CollisionScene(Scene):
             q_left, q_right = random_quaternion(rng), random_quaternion(rng)
         # against a wall under the patch model the sphere's nodes are cells, whose corners reach past its nodes
         cells = options.contact_model == "patch" and options.against in ("plane", "mesh")
-        reach_left = _extent_along_x(shape, q_left, +1.0, cells)
+        reach_left = _extent_along_x(shape, q_left, +1.0, cells, options.cell_split)
         reach_right = _extent_along_x(shape, q_right, -1.0)
         from sdfdem.builder import SceneBuilder
 
@@ -125,6 +127,7 @@ class CollisionScene(Scene):
             sampler=options.sampler,
             track_energy=True,
             track_max_depth=True,
+            cell_split=options.cell_split,
             normal_damping="node",  # the paper's eq. 13 (the collision is elastic: e = 1, no dashpot either way)
         )
         self._shape, self._material = shape, material
@@ -248,11 +251,12 @@ class CollisionScene(Scene):
         plot_collision_energy(metrics, path)
 
 
-def _extent_along_x(shape: Shape, quat: np.ndarray, sign: float, cells: bool = False) -> float:
+def _extent_along_x(shape: Shape, quat: np.ndarray, sign: float, cells: bool = False, split: int = 1) -> float:
     """Distance from the centre to the body's extreme node in direction ``sign * x`` (with ``cells``: to its
-    farthest cell corner against a wall across x, :meth:`Shape.wall_support`)."""
+    farthest cell corner against a wall across x, a curved cell split ``split`` x ``split``,
+    :meth:`Shape.wall_support`)."""
     axis = rotate(np.array([quat[0], quat[1], quat[2], -quat[3]]), np.array([[sign, 0.0, 0.0]]))[0]
-    return shape.wall_support(axis, cells)
+    return shape.wall_support(axis, cells, split)
 
 
 SCENE = CollisionScene
