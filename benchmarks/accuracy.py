@@ -67,11 +67,13 @@ def case(device, problem, model, level, cells=64, dt=2e-5, seeds=4, sampler="den
     return out
 
 
-def one_case(device, problem, model, level, cells, dt, seed, sampler="dense"):
+def one_case(device, problem, model, level, cells, dt, seed, sampler="dense", cell_split=None):
     scene = get_scene("collision")
     against = {"pair": "particle"}.get(problem, problem)  # the collision scene's names
     opts = dict(shape="sphere", against=against, orientation="random", seed=seed, subdivisions=level,
                 cells_across=cells, dt=dt, sample_every=1, sampler=sampler, **MODELS[model])
+    if cell_split is not None:  # the patch model's cells against walls (Features.cell_split)
+        opts["cell_split"] = cell_split
     m = run_scene(scene, option_defaults(scene, **opts), device=device, progress=False)
     # the cost of a step in contact, without the scene's sampling: step to the middle of the contact
     sim = scene(option_defaults(scene, **opts)).build(resolve_device(device))

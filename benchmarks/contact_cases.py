@@ -357,7 +357,7 @@ def cube_edge_impact(device, subdivisions, model, e, youngs=CUBE_YOUNGS) -> dict
             "run_wall_s": time.perf_counter() - t_wall}
 
 
-def incline_rolling(device, level, model, e) -> dict:
+def incline_rolling(device, level, model, e, cell_split=None) -> dict:
     from sdfdem import Features, Material, SceneBuilder, Shape
     from sdfdem.errors import SdfdemError
 
@@ -368,7 +368,7 @@ def incline_rolling(device, level, model, e) -> dict:
     r = -float(shape.vertices[:, 2].min())  # the centre's height over the floor
     bld.add_particle(shape, mat, position=(0.0, 0.0, r))
     bld.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), mat, name="floor")
-    features = Features(**MODELS[model])
+    features = Features(**MODELS[model], **({} if cell_split is None else {"cell_split": cell_split}))
     dt = bld.suggest_time_step(features=features).suggested
     expected = 5.0 / 7.0 * G * math.sin(t)
     row = {"problem": "incline_rolling", "model": model, "level": level, "nodes": shape.node_count, "dt": dt,

@@ -409,6 +409,7 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
     pair_law = make_pair_law(f.damping, rolling)
     split = f.cell_split if patch else 1  # a curved cell is integrated as split x split cells
     split_cells = split * split
+    split_f = float(split)
 
     @wp.func
     def point_in_wall(kind: int, p_rel: wp.vec3, plane_normal: wp.vec3, q_w: wp.quat, half_extent: wp.vec3,
@@ -611,9 +612,18 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                     if wp.static(scaled):
                         cell = s_i * cell
                     if wp.static(split > 1):
-                        if cell[1] > 0.0:  # a curved cell, split on its paraboloid (sdfdem.shapes.cell_reach)
-                            if depth <= -(0.75 * cell[0] + 3.0 * cell[1]) or wp.length_sq(n) == 0.0:
-                                continue  # too far for any of its cells to reach in (or beyond a mesh's query)
+                        if cell[1] > 0.0:  # a curved cell, split on its paraboloid (sdfdem.shapes.node_cell_reach)
+                            if wp.length_sq(n) == 0.0:
+                                continue  # beyond a mesh's query
+                            # how far past the node its cells may reach at its tilt: their centres lie within
+                            # 0.71 w of it across the cell, and kappa w^2 / 4 = 3 s behind its tangent plane,
+                            # their own corners w tan(30 deg) / (2 split) past their centres
+                            facing = -wp.dot(n, wp.quat_rotate(q, node_normal[first + k]))
+                            across = wp.sqrt(wp.max(1.0 - facing * facing, 0.0))
+                            reach_k = (0.71 * across + 0.5 * PATCH_TILT_MAX / wp.static(split_f)) * cell[0]
+                            reach_k = reach_k + wp.max(-facing, 0.0) * 3.0 * cell[1]
+                            if depth <= -reach_k:
+                                continue
                             frame = cell_tangents(node_normal[first + k])
                             for sub in range(wp.static(split_cells)):
                                 sc = sub_cell(node_body, frame, cell, wp.static(split), sub)
@@ -621,6 +631,8 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                                 cs = point_in_wall(kind, centre_rel + arm_s, wall_normal[w], q_w, wall_half_extent[w],
                                                    wall_mesh[w], wall_half_thickness[w], side, MESH_NODE_REACH * r,
                                                    wall_face_boundary, wall_face_start[w])
+                                if cs.depth <= sc.cell[1] - 0.5 * PATCH_TILT_MAX * sc.cell[0]:
+                                    continue  # its deepest corner outside at any tilt
                                 normal_s = wp.quat_rotate(q, sc.normal)
                                 arm_c = arm_s + (0.5 * cs.depth) * cs.normal  # contact point - particle centre
                                 v_s = v_i

@@ -228,8 +228,9 @@ def test_cells_are_flat_squares_on_faces_points_on_edges_and_follow_a_spheres_cu
 
 def test_a_spheres_cells_roll_over_a_fifth_of_the_bumps_its_points_do():
     """A 2,562-node sphere resting on a plane, turned across a node spacing (7 angles, rotation off): its
-    rest height varies by under 0.15 of its Hertz overlap with cells (0.093 measured over 21 angles in
-    benchmarks.cell_bumps) and by over 0.3 with its nodes as points (0.457)."""
+    rest height varies by under 0.15 of its Hertz overlap with cells (0.058 measured over 21 angles in
+    benchmarks.cell_bumps, 0.093 with one flat cell per node) and by over 0.3 with its nodes as points
+    (0.457)."""
     from benchmarks.cell_bumps import R, rest_height
 
     shape = Shape.icosphere(R, subdivisions=4, cells_across=32)
