@@ -4,7 +4,7 @@
 #   bash benchmarks/gpu_batch.sh PART [OLD_TREE]
 # PART: tests | tests-parallel | speed-new | speed-old | hopper | hopper-parallel | hopper-rolling |
 #       hopper-rolling-parallel | quick | seed0-parallel | drum | mesh-walls | silo | batch | speed-baseline |
-#       equipment | clusters. tests-parallel stops each group after $TEST_TIMEOUT s (540). OLD_TREE: a folder holding an older sdfdem package
+#       equipment | clusters | patch. tests-parallel stops each group after $TEST_TIMEOUT s (540). OLD_TREE: a folder holding an older sdfdem package
 # (its kernels/ and scenes/ inside it) and its benchmarks/, for the "old" rows of the comparison.
 set -uo pipefail
 part=$1; old=${2:-}
@@ -130,6 +130,12 @@ equipment)  # what fits one call after the batch: batched worlds, the mesh-wall 
   timeout 300 python3 -m benchmarks.batch_throughput --device cuda --out "$out" 2>&1 | tail -6
   timeout 120 python3 -m benchmarks.mesh_wall_cost --device cuda --out "$out/mesh_wall_cost_cuda.json" 2>&1 | tail -4
   timeout 100 python3 -m benchmarks.empty_slots --device cuda --out "$out/empty_slots_cuda.json" 2>&1 | tail -4 ;;
+patch)  # the patch model on CUDA (its wall kernel's split cells and smooth offset never ran there): the impacts,
+  # the split cells, the restitution sweep, each capped and written under $OUT as it finishes
+  timeout 280 python3 -m benchmarks.accuracy --device cuda --models patch --levels 2,3,4 --seeds 2 --out "$out" 2>&1 | tail -4
+  timeout 180 python3 -m benchmarks.cell_split --device cuda --out "$out" 2>&1 | tail -8
+  timeout 120 python3 -m benchmarks.restitution --device cuda --models patch --dampings pair --levels 2,3 --out "$out" \
+    2>&1 | tail -6 ;;
 batch)  # batched worlds: K = 1, 8, 64, 256 full-size hoppers (doors shut) in one simulator, throughput
   python3 -m benchmarks.batch_throughput --device cuda --out "$out" ;;
 silo)  # Beverloo's constants from the silo (0.1 m, spheres r 2.5 mm) at orifices of 4, 5, 6, 8 particle diameters

@@ -13,6 +13,37 @@ wp.set_module_options({"enable_backward": False})
 
 
 @wp.kernel
+def smooth_offset_kernel(
+    # Model:
+    mesh_id: wp.uint64,
+    face_circle: wp.array(dtype=wp.vec4),
+    face_kappa: wp.array(dtype=float),
+    origin: wp.vec3,
+    dx: float,
+    nx: int,
+    ny: int,
+    max_dist: float,
+    # Out:
+    offset_out: wp.array(dtype=float),
+):
+    """One thread per grid node: how far the smooth surface lies outside the closest facet at the node's
+    closest surface point [m], ``kappa / 2 (r^2 - |p - c|^2)`` (``face_circle``: each face's circumcentre c and
+    r^2; ``face_kappa``: its curvature): the height of the sphere through the facet's corners above it."""
+    tid = wp.tid()
+    ix = tid % nx
+    iy = (tid // nx) % ny
+    iz = tid // (nx * ny)
+    p = origin + dx * wp.vec3(float(ix), float(iy), float(iz))
+    query = wp.mesh_query_point_no_sign(mesh_id, p, max_dist)
+    offset_out[tid] = 0.0
+    if query.result:
+        closest = wp.mesh_eval_position(mesh_id, query.face, query.u, query.v)
+        circle = face_circle[query.face]
+        rel = closest - wp.vec3(circle[0], circle[1], circle[2])
+        offset_out[tid] = wp.max(0.5 * face_kappa[query.face] * (circle[3] - wp.dot(rel, rel)), 0.0)
+
+
+@wp.kernel
 def build_sdf_kernel(
     # Model:
     mesh_id: wp.uint64,

@@ -435,6 +435,7 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
     def wall_contacts(
         # Model:
         sdf_values: wp.array(dtype=float),
+        sdf_smooth_offset: wp.array(dtype=float),
         shape_sdf_offset: wp.array(dtype=int),
         shape_sdf_dims: wp.array(dtype=wp.vec3i),
         shape_sdf_origin: wp.array(dtype=wp.vec3),
@@ -689,6 +690,10 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                         s = sdf_sample(sdf_values, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_body)
                         if s.inside_grid == 0:
                             continue
+                        if wp.static(patch):  # the particle's smooth surface, which its own cells stand for
+                            h = sdf_sample(sdf_smooth_offset, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_body)
+                            s.value = s.value - h.value
+                            s.gradient = s.gradient - h.gradient
                         depth = -s.value
                         if wp.static(scaled):
                             depth = depth * s_i
@@ -845,8 +850,9 @@ def wall_contacts(model, state, control, contacts, pipe) -> None:
         make_wall_contact_kernel(m.features, m.has_boxes, m.has_meshes, m.has_moving_walls, pipe.deterministic,
                                  records, m.has_scales, m.idle_slots, m.has_worlds, pipe.device.is_cpu),
         dim=m.particle_count,
-        inputs=[m.sdf_values, m.shape_sdf_offset, m.shape_sdf_dims, m.shape_sdf_origin, m.shape_sdf_dx,
-                m.shape_node_start, m.shape_node_count, m.node_position, m.node_area, m.node_normal, m.node_cell,
+        inputs=[m.sdf_values, m.sdf_smooth_offset, m.shape_sdf_offset, m.shape_sdf_dims, m.shape_sdf_origin,
+                m.shape_sdf_dx, m.shape_node_start, m.shape_node_count, m.node_position, m.node_area, m.node_normal,
+                m.node_cell,
                 m.shape_cell_reach, m.shape_cluster_start, m.node_cluster_centre, m.node_cluster_radius,
                 m.particle_shape,
                 m.particle_material, m.particle_radius, m.particle_mass, m.particle_inv_inertia, m.particle_scale,

@@ -760,6 +760,8 @@ class SceneBuilder:
         area_parts, normal_parts, volume_ids, textures, handles = [], [], [], [], []
         cluster_start, centre_parts, radius_parts = [], [], []
         cell_parts, cell_reach = [], []
+        smooth_parts = []  # the patch model's mesh walls read the particles' smooth surfaces (Shape.smooth_offset)
+        smooth = feats.patch and any(w.kind is WallKind.MESH for w in self.walls)
         sampler = feats.sampler.value
         offset = 0
         node_offset = 0
@@ -771,6 +773,9 @@ class SceneBuilder:
             else:  # registered but unused: no grid is built or uploaded
                 grid, flat = None, np.zeros(0, dtype=np.float32)
             sdf_parts.append(flat)
+            if smooth:
+                smooth_parts.append(np.asarray(shape.smooth_offset(dev), dtype=np.float32).ravel(order="F")
+                                    if grid is not None else np.zeros(0, dtype=np.float32))
             if grid is not None and sampler == "volume":
                 vol = make_volume(grid.values, grid.origin, shape.dx, dev)
                 handles.append(vol)
@@ -849,6 +854,7 @@ class SceneBuilder:
             gravity=self.gravity.copy(),
             friction_speed=friction_speed,
             sdf_values=arr(np.concatenate(sdf_parts), float),
+            sdf_smooth_offset=arr(np.concatenate(smooth_parts) if smooth else np.zeros(1, dtype=np.float32), float),
             shape_sdf_offset=arr(np.asarray(offsets, dtype=np.int32), int),
             shape_sdf_dims=arr(np.asarray(dims, dtype=np.int32), wp.vec3i),
             shape_sdf_origin=arr(np.asarray(origins, dtype=np.float32), wp.vec3),

@@ -40,6 +40,9 @@ class Model:
     # shapes
     sdf_values: wp.array
     """All shapes' SDF grids, concatenated [m], float32, shape (sum of grid sizes,)."""
+    sdf_smooth_offset: wp.array
+    """Under the patch model with a mesh wall: how far each shape's smooth surface lies outside its facets
+    (``Shape.smooth_offset``), on the same grids [m], float32, shape (sum of grid sizes,); else (1,)."""
     shape_sdf_offset: wp.array
     """Start of each shape's grid in ``sdf_values``, int32, shape (S,)."""
     shape_sdf_dims: wp.array

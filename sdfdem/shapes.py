@@ -301,6 +301,20 @@ class Shape:
         corner = points @ u - sag + 0.5 * w * np.minimum(tilt, float(PATCH_TILT_MAX))
         return float(np.max(np.where((w > 0.0) & (cos >= 0.5), corner, points @ u)))
 
+    def smooth_offset(self, device=None) -> np.ndarray:
+        """How far the smooth surface through the nodes lies outside the mesh's facets, on the SDF grid's nodes
+        (``sdf()``'s origin and dx) [m], float32, shape (nx, ny, nz): at a node's closest surface point, the
+        height over its facet of the sphere through the facet's corners with the corners' mean cell curvature
+        (:func:`surface_cells`; 0 on flat and creased parts). ``sdf() - smooth_offset()`` is the distance to
+        the smooth surface that the patch model's cells stand for (a mesh wall's own nodes read it)."""
+        if getattr(self, "_smooth_offset", None) is None:
+            grid = self.sdf(device)
+            w, sag = self.node_cells.T
+            kappa = np.where(w > 0.0, 12.0 * sag / np.maximum(w * w, 1e-300), 0.0)
+            self._smooth_offset = _build_offset_grid(self.vertices, self.faces, kappa, grid.origin, grid.dx,
+                                                     grid.values.shape, device)
+        return self._smooth_offset
+
     @property
     def largest_flat_area(self) -> float:
         """Area [m^2] of the shape's largest flat face: coplanar adjacent triangles together (trimesh's
@@ -445,6 +459,39 @@ def _principal_axes(inertia: np.ndarray) -> np.ndarray:
     if np.linalg.det(vectors) < 0.0:
         vectors[:, 2] *= -1.0
     return vectors
+
+
+def _build_offset_grid(vertices, faces, kappa, origin, dx, dims, device) -> np.ndarray:
+    """:meth:`Shape.smooth_offset` on the grid, (nx, ny, nz) float32 (``kappa`` (V,): each vertex's curvature)."""
+    import warp as wp
+
+    from .devices import resolve_device
+    from .kernels.sdf import smooth_offset_kernel
+
+    dev = device if isinstance(device, wp.Device) else resolve_device(device)
+    v = np.asarray(vertices, dtype=np.float64)
+    tri = v[np.asarray(faces, dtype=np.int64)]
+    a, b = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    n = np.cross(a, b)
+    n2 = np.maximum(np.einsum("ij,ij->i", n, n), 1e-300)
+    # circumcentre of each face: p0 + (|a|^2 (b x n) + |b|^2 (n x a)) / (2 |n|^2)
+    centre = tri[:, 0] + (np.einsum("ij,ij->i", a, a)[:, None] * np.cross(b, n)
+                          + np.einsum("ij,ij->i", b, b)[:, None] * np.cross(n, a)) / (2.0 * n2[:, None])
+    r2 = np.einsum("ij,ij->i", tri[:, 0] - centre, tri[:, 0] - centre)
+    face_kappa = np.asarray(kappa, dtype=np.float64)[np.asarray(faces, dtype=np.int64)].mean(axis=1)
+    face_kappa = np.where(np.asarray(kappa)[np.asarray(faces)].min(axis=1) > 0.0, face_kappa, 0.0)  # any flat corner
+    nx, ny, nz = (int(k) for k in dims)
+    mesh = wp.Mesh(points=wp.array(v.astype(np.float32), dtype=wp.vec3, device=dev),
+                   indices=wp.array(np.asarray(faces, dtype=np.int32).ravel(), dtype=wp.int32, device=dev))
+    out = wp.empty(nx * ny * nz, dtype=float, device=dev)
+    wp.launch(smooth_offset_kernel, dim=nx * ny * nz,
+              inputs=[mesh.id, wp.array(np.concatenate([centre, r2[:, None]], axis=1).astype(np.float32),
+                                        dtype=wp.vec4, device=dev),
+                      wp.array(face_kappa.astype(np.float32), dtype=float, device=dev),
+                      wp.vec3(*np.asarray(origin, dtype=np.float32)), float(dx), nx, ny,
+                      float(4.0 * np.linalg.norm(np.asarray(dims) * dx))],
+              outputs=[out], device=dev)
+    return out.numpy().reshape(nz, ny, nx).transpose(2, 1, 0).copy()
 
 
 def _build_sdf_grid(vertices, faces, origin, dx, dims, device, name="mesh") -> np.ndarray:

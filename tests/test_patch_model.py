@@ -53,6 +53,28 @@ def test_patch_model_is_within_2_percent_of_hertz_on_a_plane_at_10242_nodes():
     assert max(errors) < 0.02, errors
 
 
+def test_a_spheres_smooth_offset_turns_its_polyhedral_sdf_into_the_spheres():
+    """``Shape.smooth_offset``: near a 162-node sphere's surface its SDF less the offset is the distance to
+    the sphere within 0.2 % of R (0.08 % measured), where its polyhedron's SDF is up to 1.8 % off."""
+    r = 0.0364
+    shape = Shape.icosphere(r, subdivisions=2, cells_across=64)
+    grid = shape.sdf()
+    axes = [grid.origin[k] + grid.dx * np.arange(grid.values.shape[k]) for k in range(3)]
+    x, y, z = np.meshgrid(*axes, indexing="ij")
+    exact = np.sqrt(x * x + y * y + z * z) - r
+    near = np.abs(exact) < 2.0 * grid.dx
+    assert np.max(np.abs(grid.values[near] - exact[near])) > 0.015 * r
+    assert np.max(np.abs((grid.values - shape.smooth_offset())[near] - exact[near])) < 2e-3 * r
+
+
+def test_patch_model_meets_a_mesh_wall_as_a_plane_at_642_nodes():
+    """The collision scene's sphere on a mesh wall (an open square sampled both ways), 642 nodes, two
+    orientations: within 3 % of Hertz in force and contact time (1.6 % / 2.0 % measured over four; the wall's
+    own nodes read the particle's smooth surface, without which it was 3.8 % / 11 %)."""
+    errors = [hertz_error(impact(3, "mesh", seed)) for seed in (0, 1)]
+    assert max(errors) < 0.03, errors
+
+
 def test_patch_model_is_within_2_percent_of_hertz_for_a_pair_at_10242_nodes():
     errors = [hertz_error(impact(5, "particle", seed)) for seed in range(4)]
     assert max(errors) < 0.02, errors
