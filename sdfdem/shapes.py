@@ -87,6 +87,7 @@ class Shape:
     nodes: np.ndarray = field(repr=False, default=None)
     """Surface sampling nodes in the body frame [m], float64, shape (N, 3); the vertices by default."""
     _sdf: SdfGrid | None = field(default=None, repr=False)
+    _smooth_offset: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self):
         if self.nodes is None:
@@ -307,7 +308,7 @@ class Shape:
         height over its facet of the sphere through the facet's corners with the corners' mean cell curvature
         (:func:`surface_cells`; 0 on flat and creased parts). ``sdf() - smooth_offset()`` is the distance to
         the smooth surface that the patch model's cells stand for (a mesh wall's own nodes read it)."""
-        if getattr(self, "_smooth_offset", None) is None:
+        if self._smooth_offset is None:
             grid = self.sdf(device)
             w, sag = self.node_cells.T
             kappa = np.where(w > 0.0, 12.0 * sag / np.maximum(w * w, 1e-300), 0.0)
@@ -630,14 +631,15 @@ def sub_cells(nodes: np.ndarray, normals: np.ndarray, cells: np.ndarray, split: 
 def node_cell_reach(cells: np.ndarray, split: int) -> np.ndarray:
     """How far past its node a node's cell may touch a wall [m], shape (N,), the bound the wall kernel culls
     with (``cells`` (N, 2) of :func:`surface_cells`): a flat tilted cell ``w tan(30 deg) / 2 - s``; a curved
-    cell split on its paraboloid (``split`` > 1) ``0.75 w + 3 s``, which bounds its cells' corners at any tilt
-    (within ``w / sqrt(2)`` of the node across it, and ``kappa w^2 / 4 = 3 s`` along its normal)."""
+    cell split on its paraboloid (``split`` > 1) ``(0.71 + tan(30 deg) / (2 split)) w + 3 s``, the largest of the
+    kernel's per-node bound at any tilt (its cells' centres within ``w / sqrt(2)`` of the node across it and
+    ``kappa w^2 / 4 = 3 s`` along its normal, their own corners ``w tan(30 deg) / (2 split)`` past them)."""
     from .kernels.contact_model import PATCH_TILT_MAX
 
     w, sag = np.asarray(cells, dtype=np.float64).T
     flat = 0.5 * float(PATCH_TILT_MAX) * w - sag
     if split > 1:
-        return np.where(sag > 0.0, 0.75 * w + 3.0 * sag, flat)
+        return np.where(sag > 0.0, (0.71 + 0.5 * float(PATCH_TILT_MAX) / split) * w + 3.0 * sag, flat)
     return flat
 
 
