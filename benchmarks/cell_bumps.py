@@ -48,7 +48,7 @@ def rest_height(shape: Shape, angle: float, cells: bool, device="cpu") -> tuple[
     if not cells:
         sim.model.node_cell.zero_()
         sim.model.shape_cell_reach.zero_()
-    sim.step(int(0.05 / dt) - 500)
+    sim.step(max(int(0.05 / dt) - 500, 0))  # (at least 500 steps of rest follow)
     heights = []
     for _ in range(500):
         sim.step(1)

@@ -135,7 +135,9 @@ patch)  # the patch model on CUDA (its wall kernel's split cells and smooth offs
   timeout 280 python3 -m benchmarks.accuracy --device cuda --models patch --levels 2,3,4 --seeds 2 --out "$out" 2>&1 | tail -4
   timeout 180 python3 -m benchmarks.cell_split --device cuda --out "$out" 2>&1 | tail -8
   timeout 120 python3 -m benchmarks.restitution --device cuda --models patch --dampings pair --levels 2,3 --out "$out" \
-    2>&1 | tail -6 ;;
+    2>&1 | tail -6
+  timeout 120 python3 -m benchmarks.contact_model_cost --device cuda --n 1000 100000 --splits 1,3 \
+    --out "$out/contact_model_cost_cuda.jsonl" 2>&1 | tail -8 ;;
 batch)  # batched worlds: K = 1, 8, 64, 256 full-size hoppers (doors shut) in one simulator, throughput
   python3 -m benchmarks.batch_throughput --device cuda --out "$out" ;;
 silo)  # Beverloo's constants from the silo (0.1 m, spheres r 2.5 mm) at orifices of 4, 5, 6, 8 particle diameters

@@ -18,6 +18,7 @@ import os
 import numpy as np
 import warp as wp
 
+from sdfdem import Features
 from sdfdem.devices import quiet_warp
 from sdfdem.io.metrics import platform_info
 from sdfdem.kernels.pipeline import NODE_CLUSTER
@@ -65,7 +66,8 @@ def main(argv=None) -> dict:
     args = p.parse_args(argv)
     quiet_warp()
     sim = ellipsoid_workload(args.particles, 2 * ELLIPSOID[0] / 48).build(args.device, dt=5e-5,
-                                                                          time_step_check="off")
+                                                                          time_step_check="off",
+                                                                          features=Features(contact_model="node"))
     sim.step(args.settle)
     result = {"command": " ".join(["python -m benchmarks.node_clusters", *(argv or [])]),
               "platform": platform_info(sim.device), "warp": wp.config.version, "particles": args.particles,

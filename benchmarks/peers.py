@@ -31,7 +31,7 @@ import time
 import numpy as np
 import warp as wp
 
-from sdfdem import Material, SceneBuilder, Shape
+from sdfdem import Features, Material, SceneBuilder, Shape
 from sdfdem.devices import quiet_warp, resolve_device
 from sdfdem.io.metrics import platform_info, write_json
 
@@ -75,7 +75,7 @@ def time_example_dem(n: int, device, dt: float, steps: int) -> dict:
 
 
 def time_sdfdem(builder, device, dt: float, settle: int, steps: int) -> dict:
-    sim = builder.build(device, dt=dt, time_step_check="off")
+    sim = builder.build(device, dt=dt, time_step_check="off", features=Features(contact_model="node"))  # paper rule
     sim.step(settle)
     wp.synchronize_device(sim.device)
     t0 = time.perf_counter()

@@ -11,13 +11,14 @@ import time
 
 import warp as wp
 
+from sdfdem import Features
 from sdfdem.devices import quiet_warp
 
 from .workloads import granular_pack
 
 
 def measure(n, kind, device, settle, steps, dt=5e-5):
-    sim = granular_pack(n, kind).build(device, dt=dt)
+    sim = granular_pack(n, kind).build(device, dt=dt, features=Features(contact_model="node"))  # the paper's rule
     t0 = time.perf_counter()
     sim.step(settle)  # compiles, captures, and lets the pack form
     wp.synchronize_device(sim.device)

@@ -24,11 +24,17 @@ from sdfdem.devices import quiet_warp, resolve_device
 
 
 def _features(friction_model):
-    if friction_model is None:
-        return None
-    if not hasattr(sdfdem, "Features") or "friction_model" not in inspect.signature(sdfdem.Features).parameters:
-        return "unsupported"
-    return sdfdem.Features(friction_model=friction_model)
+    """The features of the packs: the paper's contact rule (the one every tree has, so old and new trees time the
+    same contact work; the patch model's cost: ``benchmarks.contact_model_cost``), with ``friction_model``."""
+    if not hasattr(sdfdem, "Features"):
+        return None if friction_model is None else "unsupported"
+    params = inspect.signature(sdfdem.Features).parameters
+    chosen = {"contact_model": "node"} if "contact_model" in params else {}
+    if friction_model is not None:
+        if "friction_model" not in params:
+            return "unsupported"
+        chosen["friction_model"] = friction_model
+    return sdfdem.Features(**chosen) if chosen else None
 
 
 def _build_kwargs(sim_builder, features, deterministic) -> dict:

@@ -21,6 +21,7 @@ import time
 import numpy as np
 import warp as wp
 
+from sdfdem import Features
 from sdfdem.app.scene import option_defaults
 from sdfdem.devices import quiet_warp, resolve_device
 from sdfdem.io.metrics import platform_info, write_json
@@ -80,8 +81,10 @@ def measure(builder_fn, device, *, dt=5e-5, settle=400, min_steps=20, target_s=2
     mem0 = _device_used_mib(dev)
     t0 = time.perf_counter()
     built = builder_fn(dev)
-    # a scene builds its own simulator
-    sim = built if isinstance(built, Simulator) else built.build(dev, dt=dt, **(build_options or {}))
+    # a scene builds its own simulator; a builder's packs take the paper's contact rule unless told otherwise (the
+    # suite's figures track the same work across trees; the patch model's cost: benchmarks.contact_model_cost)
+    options = {"features": Features(contact_model="node"), **(build_options or {})}
+    sim = built if isinstance(built, Simulator) else built.build(dev, dt=dt, **options)
     wp.synchronize_device(dev)
     build_s = time.perf_counter() - t0
     t0 = time.perf_counter()

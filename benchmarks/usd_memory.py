@@ -20,6 +20,7 @@ import time
 import numpy as np
 import warp as wp
 
+from sdfdem import Features
 from sdfdem.devices import quiet_warp
 from sdfdem.io.metrics import platform_info, write_json
 from sdfdem.io.plots import pyplot
@@ -46,7 +47,7 @@ def main(argv=None):
     args = p.parse_args(argv)
     quiet_warp()
     sim = granular_pack(args.particles, "sphere", gas=True, gravity=False, walls=False, cells_across=16).build(
-        args.device, dt=5e-5)
+        args.device, dt=5e-5, features=Features(contact_model="node"))
     sim.step(2)
     wp.synchronize_device(sim.device)
     steps = args.frames * args.every

@@ -277,6 +277,10 @@ class PatchCell:
     """Rate of its T_k with a turn of the node's body [m^5/rad] (the tilt of its cell), world axes."""
     turn_q: wp.vec3
     """... and of its Q_k [m^4/rad]."""
+    dot_t: float
+    """Rate of its T_k with the cosine ``n_a . n_b`` between the two normals [m^5] (its share and its tilt)."""
+    dot_q: float
+    """... and of its Q_k [m^4]."""
     area: float
     """The part of its area inside the other body [m^2] (the dashpot's spread weight)."""
     reach: float
@@ -285,15 +289,27 @@ class PatchCell:
 
 @wp.func
 def _cell_mean(d: float, c: float, p: float) -> wp.vec2:
-    """(mean, d mean / dc) over x in [-1, 1] of (d + c x)_+^p (``c`` >= 0): a cell's depth profile, linear
-    across it."""
+    """(mean, d mean / dc) over x in [-1, 1] of (d + c x)_+^p (``c`` >= 0, ``p`` 1, 2 or 3): a cell's depth
+    profile, linear across it (integer powers by products: the narrow phase and the walls call it per cell)."""
     if c <= 1.0e-3 * wp.abs(d):
         dp = wp.max(d, 0.0)
-        return wp.vec2(wp.pow(dp, p), p * (p - 1.0) * wp.pow(dp, p - 2.0) * c / 3.0)
+        if p == 1.0:
+            return wp.vec2(dp, 0.0)
+        if p == 2.0:
+            return wp.vec2(dp * dp, 2.0 * c / 3.0)
+        return wp.vec2(dp * dp * dp, 2.0 * dp * c)
     u = wp.max(d + c, 0.0)
     v = wp.max(d - c, 0.0)
-    mean = (wp.pow(u, p + 1.0) - wp.pow(v, p + 1.0)) / (2.0 * c * (p + 1.0))
-    return wp.vec2(mean, (wp.pow(u, p) + wp.pow(v, p)) / (2.0 * c) - mean / c)
+    up = u  # u^p, v^p
+    vp = v
+    if p >= 2.0:
+        up = up * u
+        vp = vp * v
+    if p >= 3.0:
+        up = up * u
+        vp = vp * v
+    mean = (up * u - vp * v) / (2.0 * c * (p + 1.0))
+    return wp.vec2(mean, (up + vp) / (2.0 * c) - mean / c)
 
 
 @wp.func
@@ -335,17 +351,16 @@ def patch_cell(depth: float, area: float, normal_a: wp.vec3, normal_b: wp.vec3, 
         out.area = area
     else:
         out.area = area * wp.clamp(0.5 * (d + c) / c, 0.0, 1.0)
-    if sin > 1.0e-7:
-        # rates with a turn of B about the unit axis n_B x n_A, which raises dot by sin: the share (dot^2, in
-        # the area) by 2 sin / dot of itself, and the tilt's spread c = w t / 2 (t = sin / cos, d cos =
-        # sign(dot) sin) by dc, unless the tilt is capped
-        unit = axis / sin
-        da = 2.0 * sin / dot
-        dc = float(0.0)
-        if not capped:
-            dc = -half * wp.sign(dot) / (cos * cos)
-        out.turn_t = (area * (da * m3[0] + m3[1] * dc) / 3.0) * unit
-        out.turn_q = (0.5 * area * (da * m2[0] + m2[1] * dc)) * unit
+    # rates with dot = n_a . n_b: the share (dot^2, in the area) by 2 / dot of itself, and the tilt's spread
+    # c = w t / 2 (t = sin / cos, cos = |dot|) by dc / d dot = -sign(dot) w / (2 sin cos^2), unless capped
+    dc = float(0.0)
+    if not capped and sin > 1.0e-7:
+        dc = -half * wp.sign(dot) / (sin * cos * cos)
+    out.dot_t = area * (2.0 / dot * m3[0] + m3[1] * dc) / 3.0
+    out.dot_q = 0.5 * area * (2.0 / dot * m2[0] + m2[1] * dc)
+    # a turn of B by a small angle about n_B x n_A (|n_B x n_A| = sin) raises dot by sin times the angle
+    out.turn_t = out.dot_t * axis
+    out.turn_q = out.dot_q * axis
     return out
 
 

@@ -21,17 +21,21 @@ import functools
 import warp as wp
 
 from .contact_model import (
+    PATCH_TILT_MAX,
     REVERSED_COSINE,
     REVERSED_MIN_DEPTH,
+    PatchCell,
+    cell_tangents,
     make_contact_elastic,
     make_contact_energy,
     make_contact_force,
     make_contact_stiffness,
-    patch_point,
+    patch_cell,
     patch_share,
+    sub_cell,
 )
 from .pipeline import NODE_CLUSTER, module_options
-from .sdf import SdfSample, sdf_sample, sdf_sample_texture, sdf_sample_volume
+from .sdf import SdfSample, normal_sample, sdf_sample, sdf_sample_texture, sdf_sample_volume
 
 wp.set_module_options({"enable_backward": False})
 
@@ -74,11 +78,42 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
     contact_stiffness = make_contact_stiffness(model)
     chunk = int(nodes_per_item)
     cluster_size = NODE_CLUSTER
+    split = f.cell_split if patch else 1  # under the patch model a curved node's cell is split x split cells
+    split_cells = split * split
+    split_f = float(split)
+
+    @wp.func
+    def sample_field(sdf_values: wp.array(dtype=float), sdf_smooth_values: wp.array(dtype=float),
+                     sdf_smooth_offset: wp.array(dtype=float), volumes: wp.array(dtype=wp.uint64),
+                     textures: wp.array(dtype=wp.Texture3D), shape: int, offset: int, dims: wp.vec3i, origin: wp.vec3,
+                     dx: float, p: wp.vec3) -> SdfSample:
+        """The sampled body's SDF at body-frame ``p``; under the patch model the distance to its smooth surface,
+        the SDF less its smooth offset (``Shape.smooth_offset``), which its own cells stand for (the dense
+        sampler reads it from one grid, the others subtract the offset's)."""
+        s = SdfSample()
+        if wp.static(sampler == "dense"):
+            if wp.static(patch):
+                s = sdf_sample(sdf_smooth_values, offset, dims, origin, dx, p)
+            else:
+                s = sdf_sample(sdf_values, offset, dims, origin, dx, p)
+        if wp.static(sampler == "volume"):
+            s = sdf_sample_volume(volumes[shape], dims, origin, dx, p)
+        if wp.static(sampler == "texture"):
+            s = sdf_sample_texture(textures[shape], dims, origin, dx, p)
+        if wp.static(patch and sampler != "dense"):
+            if s.inside_grid == 1:
+                h = sdf_sample(sdf_smooth_offset, offset, dims, origin, dx, p)
+                s.value = s.value - h.value
+                s.gradient = s.gradient - h.gradient
+        return s
 
     @wp.kernel(enable_backward=False, module="unique", module_options=module_options(deterministic))
     def narrow_phase(
         # Model:
         sdf_values: wp.array(dtype=float),
+        sdf_smooth_values: wp.array(dtype=float),
+        sdf_smooth_offset: wp.array(dtype=float),
+        sdf_smooth_normal: wp.array(dtype=wp.vec3),
         shape_sdf_offset: wp.array(dtype=int),
         shape_sdf_dims: wp.array(dtype=wp.vec3i),
         shape_sdf_origin: wp.array(dtype=wp.vec3),
@@ -91,6 +126,9 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
         node_position: wp.array(dtype=wp.vec3),
         node_area: wp.array(dtype=float),
         node_normal: wp.array(dtype=wp.vec3),
+        node_cell: wp.array(dtype=wp.vec2),
+        shape_cell_reach: wp.array(dtype=float),
+        shape_smooth_reach: wp.array(dtype=float),
         shape_cluster_start: wp.array(dtype=int),
         node_cluster_centre: wp.array(dtype=wp.vec3),
         node_cluster_radius: wp.array(dtype=float),
@@ -151,9 +189,19 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
             if pair_dir % 2 == 1:
                 a = j
                 b = i
-            if wp.length_sq(wp.vec3(particle_position_in[j] - particle_position_in[i])) >= wp.pow(
-                particle_radius[i] + particle_radius[j], 2.0
-            ):
+            touch = particle_radius[i] + particle_radius[j]
+            if wp.static(patch):  # the cells reach past the nodes, the smooth surfaces past the facets
+                reach_i = shape_cell_reach[particle_shape[i]]
+                reach_j = shape_cell_reach[particle_shape[j]]
+                bulge_i = shape_smooth_reach[particle_shape[i]]
+                bulge_j = shape_smooth_reach[particle_shape[j]]
+                if wp.static(scaled):
+                    reach_i = reach_i * particle_scale[i]
+                    reach_j = reach_j * particle_scale[j]
+                    bulge_i = bulge_i * particle_scale[i]
+                    bulge_j = bulge_j * particle_scale[j]
+                touch = touch + wp.max(reach_i + bulge_j, reach_j + bulge_i)
+            if wp.length_sq(wp.vec3(particle_position_in[j] - particle_position_in[i])) >= touch * touch:
                 continue  # in the list by the skin, bounding spheres apart: no node can touch
             shape_a = particle_shape[a]
             shape_b = particle_shape[b]
@@ -177,6 +225,14 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                 s_a = particle_scale[a]
                 s_b = particle_scale[b]
             reversed_min_depth = REVERSED_MIN_DEPTH * s_a * shape_inscribed_radius[shape_a]
+            reach_a = r_a  # how far from A's centre a node of B may touch A
+            if wp.static(patch):  # a node outside A whose cells reach in, A's smooth surface past its facets
+                reach_a = r_a + s_b * shape_cell_reach[shape_b] + s_a * shape_smooth_reach[shape_a]
+            m_a = particle_mass[a]
+            m_b = particle_mass[b]
+            mat = particle_material[a] * material_count + particle_material[b]
+            e_star = material_pair_e_star[mat]
+            r_star = r_a * r_b / (r_a + r_b)
             f_sum = wp.vec3(0.0)
             t_a_sum = wp.vec3(0.0)
             t_b_sum = wp.vec3(0.0)
@@ -204,7 +260,7 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                 # a cluster of the nodes of B (neighbours on the surface) whose bounding sphere misses A's
                 # bounding sphere: none of its nodes can touch A
                 centre = node_cluster_centre[cluster_first + cluster]
-                reach_c = r_a + node_cluster_radius[cluster_first + cluster] * s_b
+                reach_c = reach_a + node_cluster_radius[cluster_first + cluster] * s_b
                 if wp.static(scaled):
                     centre = s_b * centre
                 if wp.length_sq(d_ab_b + centre) >= reach_c * reach_c:
@@ -214,19 +270,14 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                     node_b = node_position[nodes_b + node]
                     if wp.static(scaled):
                         node_b = s_b * node_b
-                    if wp.length_sq(d_ab_b + node_b) >= r_a * r_a:
+                    if wp.length_sq(d_ab_b + node_b) >= reach_a * reach_a:
                         continue  # outside A's bounding sphere: rejected before any sampling
                     rel = d_ab + wp.quat_rotate(q_b, node_b)
                     p_a = wp.quat_rotate_inv(q_a, rel)
                     if wp.static(scaled):
                         p_a = p_a / s_a  # into the shape's own frame and size
-                    s = SdfSample()
-                    if wp.static(sampler == "dense"):
-                        s = sdf_sample(sdf_values, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_a)
-                    if wp.static(sampler == "volume"):
-                        s = sdf_sample_volume(shape_sdf_volume[shape_a], sdf_dims, sdf_origin, sdf_dx, p_a)
-                    if wp.static(sampler == "texture"):
-                        s = sdf_sample_texture(shape_sdf_texture[shape_a], sdf_dims, sdf_origin, sdf_dx, p_a)
+                    s = sample_field(sdf_values, sdf_smooth_values, sdf_smooth_offset, shape_sdf_volume,
+                                     shape_sdf_texture, shape_a, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_a)
                     if s.inside_grid == 0:
                         continue
                     depth = -s.value
@@ -238,86 +289,160 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                         if wp.static(scaled):
                             area_weight = area_weight * s_b * s_b
                         area_weight = 0.5 * area_weight  # each direction of the two-way sampling carries half
-                    if depth <= 0.0:
-                        continue
+                    cell = wp.vec2(0.0)
+                    cells_here = int(1)  # the node's point or cell, or its split cells
+                    if wp.static(patch):  # the node may lie outside A and its cell reach in
+                        cell = node_cell[nodes_b + node]
+                        if wp.static(scaled):
+                            cell = s_b * cell
+                        if depth <= -(wp.static(0.71 + 0.5 * 0.5773503 / split_f) * cell[0] + 3.0 * cell[1]):
+                            continue  # no cell of it can reach A at any tilt (sdfdem.shapes.node_cell_reach)
+                    else:
+                        if depth <= 0.0:
+                            continue
                     grad_len = wp.length(s.gradient)
                     if grad_len == 0.0:
                         continue
                     normal = wp.quat_rotate(q_a, s.gradient / grad_len)
                     normal_b = wp.quat_rotate(q_b, node_normal[nodes_b + node])
-                    if wp.static(patch):  # the share of the point's cell on the contact
-                        area_weight = patch_share(normal, normal_b) * area_weight
                     if depth > 0.0:
-                        depth_max = wp.max(depth_max, depth)
                         if wp.dot(normal, normal_b) > REVERSED_COSINE and depth > reversed_min_depth:
                             # the force pushes B's node out of B: deep past A's medial axis, the contact pulls
                             reversed_count = reversed_count + 1
                             reversed_deepest = wp.max(reversed_deepest, depth)
+                    frame = wp.mat33(0.0)
+                    if wp.static(patch):
+                        if wp.static(split > 1):
+                            if cell[1] > 0.0:  # a curved cell, split on its paraboloid, culled as on a wall
+                                facing = -wp.dot(normal, normal_b)
+                                across = wp.sqrt(wp.max(1.0 - facing * facing, 0.0))
+                                reach_k = (0.71 * across + 0.5 * PATCH_TILT_MAX / wp.static(split_f)) * cell[0]
+                                reach_k = reach_k + wp.max(-facing, 0.0) * 3.0 * cell[1]
+                                if depth <= -reach_k:
+                                    continue
+                                cells_here = wp.static(split_cells)
+                                frame = cell_tangents(node_normal[nodes_b + node])
+                        if cells_here == 1:
+                            if depth <= cell[1] - 0.5 * PATCH_TILT_MAX * cell[0]:
+                                continue  # its cell's deepest corner outside A at any tilt
+                    for sub in range(cells_here):
+                        # the point (its node, or one of its split cells: position, normal, cell, area)
+                        rel_c = rel
+                        p_c = p_a
+                        s_c = s
+                        depth_c = depth
+                        normal_c = normal
+                        grad_c = grad_len
+                        normal_bc = normal_b
+                        cell_c = cell
+                        weight_c = area_weight
+                        if wp.static(patch and split > 1):
+                            if cells_here > 1:
+                                sc = sub_cell(node_b, frame, cell, wp.static(split), sub)
+                                shift = wp.quat_rotate(q_b, sc.position - node_b)
+                                # its depth in A's field at the node's tangent plane bounds it on a convex A:
+                                # its deepest corner outside at any tilt is skipped before it is sampled
+                                if depth - wp.dot(normal, shift) <= -0.5 * PATCH_TILT_MAX * sc.cell[0]:
+                                    continue
+                                rel_c = rel + shift
+                                p_c = wp.quat_rotate_inv(q_a, rel_c)
+                                if wp.static(scaled):
+                                    p_c = p_c / s_a
+                                s_c = sample_field(sdf_values, sdf_smooth_values, sdf_smooth_offset,
+                                                   shape_sdf_volume, shape_sdf_texture, shape_a, sdf_offset,
+                                                   sdf_dims, sdf_origin, sdf_dx, p_c)
+                                if s_c.inside_grid == 0:
+                                    continue
+                                depth_c = -s_c.value
+                                if wp.static(scaled):
+                                    depth_c = depth_c * s_a
+                                if depth_c <= sc.cell[1] - 0.5 * PATCH_TILT_MAX * sc.cell[0]:
+                                    continue  # its deepest corner outside at any tilt
+                                grad_c = wp.length(s_c.gradient)
+                                if grad_c == 0.0:
+                                    continue
+                                normal_c = wp.quat_rotate(q_a, s_c.gradient / grad_c)
+                                normal_bc = wp.quat_rotate(q_b, sc.normal)
+                                cell_c = sc.cell
+                                weight_c = area_weight / wp.static(float(split_cells))
+                        pc = PatchCell()
+                        tilt_grad = wp.vec3(0.0)  # rate of n_A . n_B with the point's place [1/m], world axes
+                        if wp.static(patch):  # its cell, tilted against A's smooth normal there
+                            smooth = normal_sample(sdf_smooth_normal, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_c)
+                            normal_a = normal_c
+                            if wp.length_sq(smooth.normal) > 0.0:
+                                normal_a = wp.quat_rotate(q_a, smooth.normal)
+                                tilt_grad = wp.quat_rotate(
+                                    q_a, wp.transpose(smooth.jacobian) * wp.quat_rotate_inv(q_a, normal_bc))
+                                if wp.static(scaled):
+                                    tilt_grad = tilt_grad / s_a
+                            pc = patch_cell(depth_c, patch_share(normal_a, normal_bc) * weight_c, normal_a,
+                                            normal_bc, cell_c)
+                            if pc.reach <= 0.0:
+                                continue
+                            depth_max = wp.max(depth_max, pc.reach)
+                        else:
+                            depth_max = wp.max(depth_max, depth_c)
                         count = count + 1
-                    arm_a = rel + (0.5 * depth) * normal  # contact point x_c - x_a (eq. 9)
-                    arm_b = arm_a - d_ab  # x_c - x_b
-                    v_rel = particle_velocity_in[b] - particle_velocity_in[a]
-                    if wp.static(rotation):
-                        v_rel = (
-                            v_rel
-                            + wp.cross(particle_angular_velocity_in[b], arm_b)
-                            - wp.cross(particle_angular_velocity_in[a], arm_a)
-                        )
-                    m_a = particle_mass[a]
-                    m_b = particle_mass[b]
-                    mat = particle_material[a] * material_count + particle_material[b]
-                    e_star = material_pair_e_star[mat]
-                    r_star = r_a * r_b / (r_a + r_b)
-                    elastic_scale = float(1.0)
-                    if wp.static(potential_normal):
-                        elastic_scale = grad_len
-                    force_b = wp.vec3(0.0)
-                    if wp.static(not patch):  # (the patch model's point force is its moments' rate, below)
-                        force_b = contact_force(depth, normal, elastic_scale, area_weight, v_rel, e_star, r_star,
-                                                m_a * m_b / (m_a + m_b), material_pair_damping[mat],
-                                                material_pair_friction[mat], friction_speed)
-                    if wp.static(patch):  # the rates of the overlap's two moments, along the normal
-                        moments = patch_point(depth, area_weight)
-                        force_b = (elastic_scale * moments[0]) * normal
-                        unit_b = (elastic_scale * moments[1]) * normal
-                        u_sum = u_sum + unit_b
+                        arm_a = rel_c + (0.5 * depth_c) * normal_c  # contact point x_c - x_a (eq. 9)
+                        arm_b = arm_a - d_ab  # x_c - x_b
+                        v_rel = particle_velocity_in[b] - particle_velocity_in[a]
                         if wp.static(rotation):
-                            u_t_a = u_t_a + wp.cross(arm_a, -unit_b)
-                            u_t_b = u_t_b + wp.cross(arm_b, unit_b)
-                        e_sum = e_sum + moments[2]  # the moment T, in the energy's slot
-                        q_sum = q_sum + moments[3]  # the moment Q
-                        if wp.static(rotation):
-                            # the share (n_A . n_B)^2 turns with the bodies: turning B about n_B x n_A raises
-                            # n_A . n_B by sin, its point's moments by 2 sin / (n_A . n_B) of themselves; turning
-                            # A turns n_A back (the couple on A the opposite one)
-                            turn = wp.cross(normal_b, normal)
-                            cos_ab = wp.dot(normal, normal_b)
-                            if wp.abs(cos_ab) > 1.0e-6:
-                                rate = (2.0 / cos_ab) * turn  # its sin times the unit axis
-                                t_b_sum = t_b_sum - moments[2] * rate
-                                t_a_sum = t_a_sum + moments[2] * rate
-                                u_t_b = u_t_b - moments[3] * rate
-                                u_t_a = u_t_a + moments[3] * rate
-                    f_sum = f_sum + force_b
-                    if wp.static(rotation):
-                        t_a_sum = t_a_sum + wp.cross(arm_a, -force_b)
-                        t_b_sum = t_b_sum + wp.cross(arm_b, force_b)
-                    if wp.static(track_energy and not patch):
-                        e_sum = e_sum + contact_energy(depth, e_star, r_star, area_weight)
-                    if wp.static(sums):
-                        k_node = contact_stiffness(depth, elastic_scale, area_weight, e_star, r_star)
-                        k_sum = k_sum + k_node
-                        if wp.static(pair_damping):  # the pair dashpot spread over the points by their stiffness
-                            g = (k_node * wp.dot(v_rel, normal)) * normal
-                            g_sum = g_sum + g
+                            v_rel = (
+                                v_rel
+                                + wp.cross(particle_angular_velocity_in[b], arm_b)
+                                - wp.cross(particle_angular_velocity_in[a], arm_a)
+                            )
+                        elastic_scale = float(1.0)
+                        if wp.static(potential_normal):
+                            elastic_scale = grad_c
+                        force_b = wp.vec3(0.0)
+                        if wp.static(not patch):  # (the patch model's point force is its moments' rate, below)
+                            force_b = contact_force(depth_c, normal_c, elastic_scale, weight_c, v_rel, e_star,
+                                                    r_star, m_a * m_b / (m_a + m_b), material_pair_damping[mat],
+                                                    material_pair_friction[mat], friction_speed)
+                        if wp.static(patch):
+                            # the rates of the overlap's two moments: with the depth along A's normal, and with
+                            # the cosine between the normals as the point moves in A's field (its tilt and share)
+                            force_b = (elastic_scale * pc.rates[0]) * normal_c - pc.dot_t * tilt_grad
+                            unit_b = (elastic_scale * pc.rates[1]) * normal_c - pc.dot_q * tilt_grad
+                            u_sum = u_sum + unit_b
                             if wp.static(rotation):
-                                g_t_a = g_t_a + wp.cross(arm_a, -g)
-                                g_t_b = g_t_b + wp.cross(arm_b, g)
-                        w = contact_elastic(depth, elastic_scale, area_weight, e_star, r_star)
-                        w_sum = w_sum + w
-                        wn_sum = wn_sum + w * normal
-                        wx_sum = wx_sum + w * arm_a
-                        wr2_sum = wr2_sum + w * wp.dot(arm_a, arm_a)
+                                # ... and as the bodies turn the normals (the couple of the tilt and the share):
+                                # turning B about n_B x n_A raises n_A . n_B, turning A lowers it
+                                u_t_a = u_t_a + wp.cross(arm_a, -unit_b) + pc.turn_q
+                                u_t_b = u_t_b + wp.cross(arm_b, unit_b) - pc.turn_q
+                            e_sum = e_sum + pc.rates[2]  # the moment T, in the energy's slot
+                            q_sum = q_sum + pc.rates[3]  # the moment Q
+                        f_sum = f_sum + force_b
+                        if wp.static(rotation):
+                            t_a_sum = t_a_sum + wp.cross(arm_a, -force_b)
+                            t_b_sum = t_b_sum + wp.cross(arm_b, force_b)
+                            if wp.static(patch):
+                                t_a_sum = t_a_sum + pc.turn_t
+                                t_b_sum = t_b_sum - pc.turn_t
+                        if wp.static(track_energy and not patch):
+                            e_sum = e_sum + contact_energy(depth_c, e_star, r_star, weight_c)
+                        if wp.static(sums):
+                            k_node = float(0.0)
+                            w = float(0.0)
+                            if wp.static(patch):  # the cell's area inside A; its overlap volume, dQ/dd
+                                k_node = pc.area
+                                w = pc.rates[1]
+                            else:
+                                k_node = contact_stiffness(depth_c, elastic_scale, weight_c, e_star, r_star)
+                                w = contact_elastic(depth_c, elastic_scale, weight_c, e_star, r_star)
+                            k_sum = k_sum + k_node
+                            if wp.static(pair_damping):  # the pair dashpot spread over the points by their stiffness
+                                g = (k_node * wp.dot(v_rel, normal_c)) * normal_c
+                                g_sum = g_sum + g
+                                if wp.static(rotation):
+                                    g_t_a = g_t_a + wp.cross(arm_a, -g)
+                                    g_t_b = g_t_b + wp.cross(arm_b, g)
+                            w_sum = w_sum + w
+                            wn_sum = wn_sum + w * normal_c
+                            wx_sum = wx_sum + w * arm_a
+                            wr2_sum = wr2_sum + w * wp.dot(arm_a, arm_a)
             if count == 0:
                 continue
             wp.atomic_max(pair_depth_out, p, depth_max)
@@ -441,10 +566,12 @@ def narrow_phase(model, state, contacts, pipe) -> None:
     pipe.launch(
         make_narrow_phase_kernel(m.features, pipe.nodes_per_item, pipe.deterministic, m.has_scales),
         dim=pipe.narrow_threads,
-        inputs=[m.sdf_values, m.shape_sdf_offset, m.shape_sdf_dims, m.shape_sdf_origin, m.shape_sdf_dx,
+        inputs=[m.sdf_values, m.sdf_smooth_values, m.sdf_smooth_offset, m.sdf_smooth_normal, m.shape_sdf_offset,
+                m.shape_sdf_dims, m.shape_sdf_origin, m.shape_sdf_dx,
                 m.shape_sdf_volume, m.shape_sdf_texture, m.shape_node_start, m.shape_node_count,
                 m.shape_inscribed_radius, m.node_position,
-                m.node_area, m.node_normal, m.shape_cluster_start, m.node_cluster_centre, m.node_cluster_radius,
+                m.node_area, m.node_normal, m.node_cell, m.shape_cell_reach, m.shape_smooth_reach,
+                m.shape_cluster_start, m.node_cluster_centre, m.node_cluster_radius,
                 m.particle_shape, m.particle_material, m.particle_radius, m.particle_mass,
                 m.particle_scale, len(m.materials), m.material_pair_e_star, m.material_pair_damping,
                 m.material_pair_friction,

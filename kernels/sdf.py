@@ -44,6 +44,37 @@ def smooth_offset_kernel(
 
 
 @wp.kernel
+def smooth_normal_kernel(
+    # Model:
+    mesh_id: wp.uint64,
+    corner_normals: wp.array(dtype=wp.vec3),
+    origin: wp.vec3,
+    dx: float,
+    nx: int,
+    ny: int,
+    max_dist: float,
+    # Out:
+    normal_out: wp.array(dtype=wp.vec3),
+):
+    """One thread per grid node: the smooth surface's unit normal at the node's closest surface point, the
+    normals of the closest face's corners (``corner_normals`` (3 F,): face f's corner k at 3 f + k)
+    interpolated over it with the point's barycentric coordinates (0 beyond ``max_dist``)."""
+    tid = wp.tid()
+    ix = tid % nx
+    iy = (tid // nx) % ny
+    iz = tid // (nx * ny)
+    p = origin + dx * wp.vec3(float(ix), float(iy), float(iz))
+    query = wp.mesh_query_point_no_sign(mesh_id, p, max_dist)
+    normal_out[tid] = wp.vec3(0.0)
+    if query.result:
+        f = 3 * query.face  # as mesh_eval_position: u, v, 1 - u - v on the face's corners 0, 1, 2
+        n = (query.u * corner_normals[f] + query.v * corner_normals[f + 1]
+             + (1.0 - query.u - query.v) * corner_normals[f + 2])
+        if wp.length_sq(n) > 0.0:
+            normal_out[tid] = wp.normalize(n)
+
+
+@wp.kernel
 def build_sdf_kernel(
     # Model:
     mesh_id: wp.uint64,
@@ -184,6 +215,69 @@ def _grid_coordinates_inside(dims: wp.vec3i, u: wp.vec3) -> int:
     if u[0] >= float(dims[0] - 1) or u[1] >= float(dims[1] - 1) or u[2] >= float(dims[2] - 1):
         return 0
     return 1
+
+
+@wp.struct
+class NormalSample:
+    """A shape's smooth surface normal near a body-frame point (:func:`normal_sample`)."""
+
+    normal: wp.vec3
+    """Unit normal, body frame (0 outside the grid or where the grid holds none)."""
+    jacobian: wp.mat33
+    """Its rate with the point [1/m], body frame: column j along axis j (``n^T J = 0``)."""
+
+
+@wp.func
+def normal_sample(normals: wp.array(dtype=wp.vec3), offset: int, dims: wp.vec3i, origin: wp.vec3, dx: float,
+                  p: wp.vec3) -> NormalSample:
+    """A shape's smooth-normal grid (:func:`smooth_normal_kernel`, the SDF grid's layout) at body-frame point
+    ``p``: the trilinear interpolant normalised, and its rate with ``p``. Continuous in ``p``, so the patch
+    model's cells tilted against it keep the overlap energy a continuous function of the poses."""
+    out = NormalSample()
+    u = (p - origin) / dx
+    if _grid_coordinates_inside(dims, u) == 0:
+        return out
+    nx = dims[0]
+    ny = dims[1]
+    ix = int(wp.floor(u[0]))
+    iy = int(wp.floor(u[1]))
+    iz = int(wp.floor(u[2]))
+    x = u[0] - float(ix)
+    y = u[1] - float(iy)
+    z = u[2] - float(iz)
+    base = offset + ix + nx * (iy + ny * iz)
+    sy = nx
+    sz = nx * ny
+    n000 = normals[base]
+    n100 = normals[base + 1]
+    n010 = normals[base + sy]
+    n110 = normals[base + sy + 1]
+    n001 = normals[base + sz]
+    n101 = normals[base + sz + 1]
+    n011 = normals[base + sz + sy]
+    n111 = normals[base + sz + sy + 1]
+    c00 = (1.0 - x) * n000 + x * n100
+    c10 = (1.0 - x) * n010 + x * n110
+    c01 = (1.0 - x) * n001 + x * n101
+    c11 = (1.0 - x) * n011 + x * n111
+    c0 = (1.0 - y) * c00 + y * c10
+    c1 = (1.0 - y) * c01 + y * c11
+    raw = (1.0 - z) * c0 + z * c1
+    length = wp.length(raw)
+    if length == 0.0:
+        return out
+    d_x = ((1.0 - z) * ((1.0 - y) * (n100 - n000) + y * (n110 - n010))
+           + z * ((1.0 - y) * (n101 - n001) + y * (n111 - n011))) / dx
+    d_y = ((1.0 - z) * (c10 - c00) + z * (c11 - c01)) / dx
+    d_z = (c1 - c0) / dx
+    n = raw / length
+    # d(N / |N|) = (I - n n^T) dN / |N|
+    j_x = (d_x - wp.dot(n, d_x) * n) / length
+    j_y = (d_y - wp.dot(n, d_y) * n) / length
+    j_z = (d_z - wp.dot(n, d_z) * n) / length
+    out.normal = n
+    out.jacobian = wp.matrix_from_cols(j_x, j_y, j_z)
+    return out
 
 
 @wp.func

@@ -70,7 +70,7 @@ from .contact_model import (
     sub_cell,
 )
 from .pipeline import NODE_CLUSTER, module_options
-from .sdf import sdf_sample
+from .sdf import SdfSample, normal_sample, sdf_sample
 
 wp.set_module_options({"enable_backward": False})
 
@@ -170,6 +170,28 @@ def on_open_edge(face_boundary: int, u: float, v: float) -> int:
 
 
 @wp.func
+def on_flat(face_boundary: int, u: float, v: float) -> int:
+    """1 when the closest point (barycentric u, v as :func:`on_open_edge`) lies inside its face, or on an edge
+    or a corner of it that only coplanar faces share (``face_boundary`` bits 8, 16, 32 and 64, 128, 256,
+    ``sdfdem.mesh_walls.boundary_edges``): there the distance's gradient is the face's normal."""
+    tol = float(1e-5)
+    w = 1.0 - u - v
+    if u >= 1.0 - tol:
+        return wp.where((face_boundary & 64) != 0, 1, 0)
+    if v >= 1.0 - tol:
+        return wp.where((face_boundary & 128) != 0, 1, 0)
+    if w >= 1.0 - tol:
+        return wp.where((face_boundary & 256) != 0, 1, 0)
+    if w < tol:
+        return wp.where((face_boundary & 8) != 0, 1, 0)
+    if u < tol:
+        return wp.where((face_boundary & 16) != 0, 1, 0)
+    if v < tol:
+        return wp.where((face_boundary & 32) != 0, 1, 0)
+    return 1
+
+
+@wp.func
 def mesh_contact(mesh: wp.uint64, p: wp.vec3, half_thickness: float, side: float, reach: float,
                  face_boundary: wp.array(dtype=int), face_first: int) -> WallContact:
     """Depth and push direction of a point ``p`` (mesh frame) in a mesh wall.
@@ -190,16 +212,22 @@ def mesh_contact(mesh: wp.uint64, p: wp.vec3, half_thickness: float, side: float
         if q.result:
             cp = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
             d = wp.length(cp - p)
-            # on the surface within round-off (1e-4 of the query's reach) the direction to the closest point
-            # is noise: the face's normal pushes
+            # where the closest point lies inside its face (or on an edge or a corner of coplanar faces) the
+            # distance's gradient is the face's normal (the direction to the closest point is that normal up to
+            # float32 noise, which grows as 1 / d); on the surface within round-off (1e-4 of the query's reach)
+            # the face's normal pushes as well
+            inside_face = on_flat(face_boundary[face_first + q.face], q.u, q.v) == 1
             on_surface = d <= 1.0e-4 * reach
             if q.sign < 0.0:
                 out.depth = d
-                if on_surface:
+                if on_surface or inside_face:
                     out.normal = wp.mesh_eval_face_normal(mesh, q.face)
                 else:
                     out.normal = (cp - p) / d
-            elif not on_surface:  # outside: a negative depth (a patch cell beside the surface may still reach in)
+            elif inside_face:  # outside: a negative depth (a patch cell beside the surface may still reach in)
+                out.depth = -d
+                out.normal = wp.mesh_eval_face_normal(mesh, q.face)
+            elif not on_surface:
                 out.depth = -d
                 out.normal = (p - cp) / d
         return out
@@ -210,9 +238,12 @@ def mesh_contact(mesh: wp.uint64, p: wp.vec3, half_thickness: float, side: float
     diff = p - cp
     d = wp.length(diff)
     signed = d
-    n = side * wp.mesh_eval_face_normal(mesh, q.face)
+    face_normal = wp.mesh_eval_face_normal(mesh, q.face)
+    n = side * face_normal
     if d > 0.0:
         n = diff / d
+        if on_flat(face_boundary[face_first + q.face], q.u, q.v) == 1:  # inside its face, or a flat edge: its normal
+            n = wp.sign(wp.dot(diff, face_normal)) * face_normal
         # past the surface, on the far side; not beside an open edge (a rim, an orifice), where the
         # face's normal says nothing of the node's side
         if on_open_edge(face_boundary[face_first + q.face], q.u, q.v) == 0:
@@ -290,7 +321,10 @@ def make_add_point(features):
     cell on the contact, :func:`~.contact_model.patch_share`, 1 but under the patch model; ``normal_b``,
     ``cell``: the point's own surface normal and its cell, :func:`~.contact_model.patch_cell` (a zero cell:
     a point); ``turn_sign``: -1 when the point is the particle's node, +1 when it is the wall's, the sign of
-    its cell's tilt couple on the particle)."""
+    its cell's tilt couple on the particle; ``depth_gradient``: the depth's rate with the particle's position
+    where the depth is read from the particle's sampled SDF (a mesh wall's nodes: the gradient, not normalised),
+    0 to push along ``n``; ``tilt``: the rate of ``n . normal_b`` with the particle's position [1/m] where
+    ``n`` is the particle's own normal field (a mesh wall's nodes), else 0)."""
     f = features
     track_energy, pair_damping, sums, patch = f.track_energy, f.pair_damping, f.pair_sums, f.patch
     deepest = f.track_max_depth or pair_damping or f.patch
@@ -304,7 +338,8 @@ def make_add_point(features):
     @wp.func
     def add_point(acc: WallSums, depth: float, n: wp.vec3, arm: wp.vec3, v_rel: wp.vec3, area_weight: float,
                   share: float, normal_b: wp.vec3, cell: wp.vec2, turn_sign: float, e_star: float, r: float,
-                  m_i: float, beta: float, mu: float, friction_speed: float) -> WallSums:
+                  m_i: float, beta: float, mu: float, friction_speed: float, depth_gradient: wp.vec3,
+                  tilt: wp.vec3) -> WallSums:
         weight = share * area_weight  # the share of the point's cell on the contact (patch model)
         pc = PatchCell()
         if wp.static(patch):  # the point's cell (normal_b: the point's own surface normal)
@@ -331,10 +366,15 @@ def make_add_point(features):
         force = wp.vec3(0.0)
         if wp.static(not patch):
             force = contact_force(depth, n, 1.0, weight, v_rel, e_star, r, m_i, beta, mu, friction_speed)
-        if wp.static(patch):  # the rates of the overlap's two moments, along the normal
+        if wp.static(patch):  # the rates of the overlap's two moments: with the depth, along the normal (or
+            # ``depth_gradient``, where the depth is a sampled field's), and with n . normal_b as the point moves
+            # (``tilt``: that cosine's rate with the particle's place [1/m], where n is a field of the particle's)
             moments = pc.rates
-            force = moments[0] * n
-            unit = moments[1] * n
+            push = n
+            if wp.length_sq(depth_gradient) > 0.0:
+                push = depth_gradient
+            force = moments[0] * push - pc.dot_t * tilt
+            unit = moments[1] * push - pc.dot_q * tilt
             out.unit_force = acc.unit_force + unit
             # with the couple of the cell's tilt: turn_sign -1 when the node is the particle's, +1 the wall's
             out.unit_torque = acc.unit_torque + wp.cross(arm, unit) + turn_sign * pc.turn_q
@@ -435,7 +475,8 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
     def wall_contacts(
         # Model:
         sdf_values: wp.array(dtype=float),
-        sdf_smooth_offset: wp.array(dtype=float),
+        sdf_smooth_values: wp.array(dtype=float),
+        sdf_smooth_normal: wp.array(dtype=wp.vec3),
         shape_sdf_offset: wp.array(dtype=int),
         shape_sdf_dims: wp.array(dtype=wp.vec3i),
         shape_sdf_origin: wp.array(dtype=wp.vec3),
@@ -644,7 +685,7 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                                 acc = add_point(acc, cs.depth, cs.normal, arm_c, v_s,
                                                 area_weight / float(wp.static(split_cells)),
                                                 patch_share(cs.normal, normal_s), normal_s, sc.cell, -1.0, e_star,
-                                                r, m_i, beta, mu, friction_speed)
+                                                r, m_i, beta, mu, friction_speed, wp.vec3(0.0), wp.vec3(0.0))
                             continue
                     if depth <= cell[1] - 0.5 * PATCH_TILT_MAX * cell[0]:
                         continue
@@ -660,7 +701,7 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                 if wp.static(moving):
                     v_rel = v_rel - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm)
                 acc = add_point(acc, depth, n, arm, v_rel, area_weight, cell_share, normal_b, cell, -1.0, e_star, r,
-                                m_i, beta, mu, friction_speed)
+                                m_i, beta, mu, friction_speed, wp.vec3(0.0), wp.vec3(0.0))
             if wp.static(meshes):  # the wall's own nodes near the particle, in the particle's SDF
                 if kind == WALL_MESH:
                     half = wall_half_thickness[w]
@@ -687,13 +728,13 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                         p_body = wp.quat_rotate_inv(q, rel)
                         if wp.static(scaled):
                             p_body = p_body / s_i
-                        s = sdf_sample(sdf_values, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_body)
+                        s = SdfSample()
+                        if wp.static(patch):  # the particle's smooth surface, which its own cells stand for
+                            s = sdf_sample(sdf_smooth_values, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_body)
+                        else:
+                            s = sdf_sample(sdf_values, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_body)
                         if s.inside_grid == 0:
                             continue
-                        if wp.static(patch):  # the particle's smooth surface, which its own cells stand for
-                            h = sdf_sample(sdf_smooth_offset, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_body)
-                            s.value = s.value - h.value
-                            s.gradient = s.gradient - h.gradient
                         depth = -s.value
                         if wp.static(scaled):
                             depth = depth * s_i
@@ -708,9 +749,23 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                         outward = wp.quat_rotate(q, s.gradient / grad_len)  # out of the particle
                         cell_share = float(1.0)
                         normal_b = wp.vec3(0.0)
-                        if wp.static(patch):
+                        push = -outward  # the force on the particle
+                        depth_gradient = wp.vec3(0.0)
+                        tilt = wp.vec3(0.0)
+                        if wp.static(patch):  # the share against the particle's smooth normal there, and its rate
+                            # with the node's place in the particle (as a pair's points, narrow_phase)
                             normal_b = wp.quat_rotate(q_w, wall_node_normal[node_first + index])
-                            cell_share = patch_share(outward, normal_b)
+                            depth_gradient = -grad_len * outward
+                            smooth = normal_sample(sdf_smooth_normal, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_body)
+                            if wp.length_sq(smooth.normal) > 0.0:
+                                push = -wp.quat_rotate(q, smooth.normal)
+                                # n . normal_b with n = -(normal field): moving the particle by dx moves the node
+                                # by -dx in its frame, so the rate is + R J^T R^T normal_b / s
+                                jt_n = wp.transpose(smooth.jacobian) * wp.quat_rotate_inv(q, normal_b)
+                                tilt = wp.quat_rotate(q, jt_n)
+                                if wp.static(scaled):
+                                    tilt = tilt / s_i
+                            cell_share = patch_share(push, normal_b)
                         arm = rel + (0.5 * depth) * outward
                         v_rel = v_i
                         if wp.static(rotation):
@@ -718,8 +773,9 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                         if wp.static(moving):
                             v_rel = v_rel - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm)
                         # a point (no cell): the tilt against the particle's faceted SDF would follow its facets
-                        acc = add_point(acc, depth, -outward, arm, v_rel, area_weight, cell_share, normal_b,
-                                        wp.vec2(0.0), 1.0, e_star, r, m_i, beta, mu, friction_speed)
+                        acc = add_point(acc, depth, push, arm, v_rel, area_weight, cell_share, normal_b,
+                                        wp.vec2(0.0), 1.0, e_star, r, m_i, beta, mu, friction_speed, depth_gradient,
+                                        tilt)
             if reversed_count > 0:  # integer atomics: deterministic as they are
                 wp.atomic_add(reversed_out, 2, reversed_count)
                 wp.atomic_max(reversed_out, 3, i * wall_count + w + 1)
@@ -850,9 +906,9 @@ def wall_contacts(model, state, control, contacts, pipe) -> None:
         make_wall_contact_kernel(m.features, m.has_boxes, m.has_meshes, m.has_moving_walls, pipe.deterministic,
                                  records, m.has_scales, m.idle_slots, m.has_worlds, pipe.device.is_cpu),
         dim=m.particle_count,
-        inputs=[m.sdf_values, m.sdf_smooth_offset, m.shape_sdf_offset, m.shape_sdf_dims, m.shape_sdf_origin,
-                m.shape_sdf_dx, m.shape_node_start, m.shape_node_count, m.node_position, m.node_area, m.node_normal,
-                m.node_cell,
+        inputs=[m.sdf_values, m.sdf_smooth_values, m.sdf_smooth_normal, m.shape_sdf_offset, m.shape_sdf_dims,
+                m.shape_sdf_origin, m.shape_sdf_dx, m.shape_node_start, m.shape_node_count, m.node_position,
+                m.node_area, m.node_normal, m.node_cell,
                 m.shape_cell_reach, m.shape_cluster_start, m.node_cluster_centre, m.node_cluster_radius,
                 m.particle_shape,
                 m.particle_material, m.particle_radius, m.particle_mass, m.particle_inv_inertia, m.particle_scale,

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from sdfdem.app.scene import MAX_CELLS_ACROSS, SceneOptions, option
-from sdfdem.features import FrictionModel
+from sdfdem.features import ContactModel, Features, FrictionModel
 from sdfdem.materials import Material
 from sdfdem.shapes import Shape
 
@@ -26,6 +26,9 @@ class BeadOptions(SceneOptions):
     friction: float = option(0.4, "sliding friction coefficient (particles and walls)", low=0.0)
     rolling_friction: float = option(0.0, "rolling-resistance coefficient mu_r (EPSD2)", low=0.0)
     friction_model: str = option("spring", "tangential law", choices=[m.value for m in FrictionModel])
+    contact_model: str = option("patch", "normal contact model: 'patch' (converges to Hertz, the default) or 'node' "
+                                "(the paper's per-node Hertz rule, averaged)",
+                                choices=[ContactModel.PATCH.value, ContactModel.NODE_HERTZ.value])
     dt: float = option(2e-5, "time step [s]", low=0.0, low_open=True)
     seed: int = option(0, "seed of the particles' orientations and offsets", low=0)
     sample_every: float = option(0.01, "time series interval [s]", low=0.0, low_open=True)
@@ -42,3 +45,8 @@ def bead_shape(o: BeadOptions) -> Shape:
 def bead_material(o: BeadOptions) -> Material:
     return Material(o.density, o.youngs_modulus, o.poisson_ratio, restitution=o.restitution, friction=o.friction,
                     rolling_friction=o.rolling_friction, name="beads")
+
+
+def bead_features(o: BeadOptions) -> Features:
+    """The features of an equipment scene: its contact model and tangential law (the rest inferred)."""
+    return Features(contact_model=o.contact_model, friction_model=o.friction_model)

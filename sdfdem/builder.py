@@ -627,6 +627,7 @@ class SceneBuilder:
         est.add("particles", n * (2 * 116 + 48 + 2 * 24 + 8), f"{n} x 288 B (state, rollback copy, model)")
         per_slot = 52 + (36 if feats.pair_sums else 0) + (52 if feats.spring else 0)
         per_slot += 36 if feats.pair_damping else 0
+        per_slot += 40 if feats.patch else 0  # the patch model's moment Q and its force and torque sums
         rollback = 8 + (24 if feats.spring else 0)  # the persistent pair arrays' rollback copies
         est.add("pair list", n * k * (per_slot + rollback),
                 f"{n} particles x {k} slots x {per_slot + rollback} B "
@@ -639,6 +640,8 @@ class SceneBuilder:
         cells = sum(int(np.prod(self.shapes[s].sdf_layout()[0])) for s in used)
         copies = 2 if (sampler or feats.sampler.value) == "volume" else 1
         est.add("SDF grids", 4 * cells * copies, f"{len(used)} shape(s), {cells:,} nodes")
+        if feats.patch:  # the smooth surface on the same grids: its offset, its distance and its normal
+            est.add("smooth surfaces", 20 * cells, f"{cells:,} nodes x 20 B (patch model)")
         nodes = sum(self.shapes[s].node_count for s in used)
         est.add("surface nodes", 16 * nodes, f"{nodes:,} nodes")
         meshes = [w.mesh for w in self.walls if w.mesh is not None]
@@ -760,8 +763,10 @@ class SceneBuilder:
         area_parts, normal_parts, volume_ids, textures, handles = [], [], [], [], []
         cluster_start, centre_parts, radius_parts = [], [], []
         cell_parts, cell_reach = [], []
-        smooth_parts = []  # the patch model's mesh walls read the particles' smooth surfaces (Shape.smooth_offset)
-        smooth = feats.patch and any(w.kind is WallKind.MESH for w in self.walls)
+        # the patch model's pairs and mesh walls read the particles' smooth surfaces (Shape.smooth_offset), and
+        # its pairs' cells tilt against their smooth normals (Shape.smooth_normals)
+        smooth_parts, smooth_normal_parts, smooth_reach = [], [], []
+        smooth = feats.patch
         sampler = feats.sampler.value
         offset = 0
         node_offset = 0
@@ -776,6 +781,10 @@ class SceneBuilder:
             if smooth:
                 smooth_parts.append(np.asarray(shape.smooth_offset(dev), dtype=np.float32).ravel(order="F")
                                     if grid is not None else np.zeros(0, dtype=np.float32))
+                smooth_reach.append(float(np.max(shape.smooth_offset(dev))) if grid is not None else 0.0)
+                smooth_normal_parts.append(
+                    np.asarray(shape.smooth_normals(dev), dtype=np.float32).reshape(-1, 3, order="F")
+                    if grid is not None else np.zeros((0, 3), dtype=np.float32))
             if grid is not None and sampler == "volume":
                 vol = make_volume(grid.values, grid.origin, shape.dx, dev)
                 handles.append(vol)
@@ -855,6 +864,10 @@ class SceneBuilder:
             friction_speed=friction_speed,
             sdf_values=arr(np.concatenate(sdf_parts), float),
             sdf_smooth_offset=arr(np.concatenate(smooth_parts) if smooth else np.zeros(1, dtype=np.float32), float),
+            sdf_smooth_values=arr(np.concatenate(sdf_parts) - np.concatenate(smooth_parts) if smooth
+                                  else np.zeros(1, dtype=np.float32), float),
+            sdf_smooth_normal=arr(np.concatenate(smooth_normal_parts) if smooth else np.zeros((1, 3), dtype=np.float32),
+                                  wp.vec3),
             shape_sdf_offset=arr(np.asarray(offsets, dtype=np.int32), int),
             shape_sdf_dims=arr(np.asarray(dims, dtype=np.int32), wp.vec3i),
             shape_sdf_origin=arr(np.asarray(origins, dtype=np.float32), wp.vec3),
@@ -875,6 +888,8 @@ class SceneBuilder:
             node_normal=arr(np.concatenate(normal_parts).astype(np.float32), wp.vec3),
             node_cell=arr(np.concatenate(cell_parts).astype(np.float32), wp.vec2),
             shape_cell_reach=arr(np.asarray(cell_reach, dtype=np.float32), float),
+            shape_smooth_reach=arr(np.asarray(smooth_reach if smooth else [0.0] * len(self.shapes), dtype=np.float32),
+                                   float),
             material_pair_e_star=arr(e_star.ravel().astype(np.float32), float),
             material_pair_damping=arr(damping.ravel().astype(np.float32), float),
             material_pair_friction=arr(friction.ravel().astype(np.float32), float),

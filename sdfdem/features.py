@@ -22,7 +22,8 @@ class ContactModel(enum.Enum):
 
     NODE_HERTZ = "node"
     """The paper's: every contact point is a Hertz contact of the bounding radii,
-    ``(4/3) E* sqrt(R*) d^(3/2)`` (eqs. 10-11), combined by ``reduction`` (eq. 20)."""
+    ``(4/3) E* sqrt(R*) d^(3/2)`` (eqs. 10-11), combined by ``reduction`` (eq. 20). The paper's scenes use
+    it; it does not converge as the nodes are refined (docs/accuracy.md)."""
     PATCH = "patch"
     """The contact's force is the gradient of its overlap energy ``U = c E* T / sqrt(Q)``, Q and T the moments
     ``sum a_k d_k^2 / 2`` and ``sum a_k d_k^3 / 3`` of its points' depths d_k over their areas a_k (each
@@ -31,7 +32,7 @@ class ContactModel(enum.Enum):
     the local curvatures, not the bounding radii), a linear spring ``0.983 E* sqrt(A)`` for a face of area
     A on a face (13 % below a rigid flat punch), a stiffness that stays finite as the overlap vanishes,
     and a conservative force (a point's force grows from zero as it enters). Its points are always
-    summed."""
+    summed. The default (``Features(contact_model=None)``)."""
     AREA = "area"
     """Each node carries its share A_k of the surface (a third of its triangles' areas) and presses
     with the local pressure ``p(d) = E* sqrt(d) / (pi sqrt(R*))``, whose integral over the overlap
@@ -125,19 +126,27 @@ class Features:
     """How the node model combines a pair's contact points; None: averaging for the node model, summing
     for the area and patch models (whose points integrate a pressure: averaging is refused for them)."""
     normal_force: NormalForce = NormalForce.POTENTIAL
-    contact_model: ContactModel = ContactModel.NODE_HERTZ
+    contact_model: ContactModel | None = None
+    """The normal contact model; None: the patch model (``ContactModel.PATCH``), unless a choice made with it
+    belongs to the paper's per-point laws (a ``reduction``, ``normal_damping="node"`` or
+    ``friction_model="regularised"``), which select the paper's rule (``ContactModel.NODE_HERTZ``)."""
     sampler: SdfSampler = SdfSampler.DENSE
     track_energy: bool = False
     """Accumulate the elastic (Hertz) energy of all contacts every step."""
     track_max_depth: bool = False
     """Keep the largest contact depth seen since the last reset."""
     cell_split: int = 3
-    """Under the patch model, a particle node's curved cell against a wall is integrated as ``cell_split`` x
-    ``cell_split`` smaller cells on the node's osculating paraboloid (1: the node's one flat tilted cell)."""
+    """Under the patch model, a node's curved cell (against a wall or another particle) is integrated as
+    ``cell_split`` x ``cell_split`` smaller cells on the node's osculating paraboloid (1: the node's one flat
+    tilted cell)."""
 
     def __post_init__(self):
         enums = (("reduction", ContactReduction), ("normal_force", NormalForce), ("contact_model", ContactModel),
                  ("sampler", SdfSampler), ("friction_model", FrictionModel), ("normal_damping", NormalDamping))
+        if self.contact_model is None:  # the patch model, unless another choice asks for the paper's rule
+            paper = (self.reduction is not None or getattr(self.normal_damping, "value", self.normal_damping) == "node"
+                     or getattr(self.friction_model, "value", self.friction_model) == "regularised")
+            object.__setattr__(self, "contact_model", ContactModel.NODE_HERTZ if paper else ContactModel.PATCH)
         if self.reduction is None:  # the points of the area and patch models integrate a pressure: summed
             integrated = getattr(self.contact_model, "value", self.contact_model) in ("area", "patch")
             object.__setattr__(self, "reduction", ContactReduction.SUM if integrated else ContactReduction.AVERAGE)

@@ -197,14 +197,41 @@ def upload_mesh_walls(walls, shapes, max_radius: float, device):
             face_starts, np.concatenate(boundary), handles)
 
 
+#: Faces whose normals agree within this angle (1e-4 rad) are coplanar: the distance's gradient on the edge
+#: or the corner they share is their normal.
+FLAT_ANGLE = 1e-4
+
+
 def boundary_edges(mesh: trimesh.Trimesh) -> np.ndarray:
-    """Per face, which of its edges lie on the mesh's open boundary (one face only), as bits: 1 for the
-    edge from corner 0 to 1, 2 for 1 to 2, 4 for 2 to 0 (the kernel's shell rule needs them), int32 (F,)."""
+    """Per face, bits of its edges and corners, int32 (F,): which edges lie on the mesh's open boundary (one
+    face only; 1 for the edge from corner 0 to 1, 2 for 1 to 2, 4 for 2 to 0: the kernel's shell rule needs
+    them), which edges join a coplanar face (8, 16, 32, the same order) and which corners have only coplanar
+    faces around them (64, 128, 256 for corners 0, 1, 2): there the face's normal is the distance's gradient,
+    where the direction to a closest point a micrometre away is float32 noise."""
     f = np.asarray(mesh.faces)
+    normals = np.asarray(mesh.face_normals, dtype=np.float64)
     edges = np.sort(np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], 1).reshape(-1, 2), axis=1)
     _, inverse, counts = np.unique(edges, axis=0, return_inverse=True, return_counts=True)
-    open_edge = (counts[inverse.ravel()] == 1).reshape(-1, 3)
-    return (open_edge * np.array([1, 2, 4])).sum(1).astype(np.int32)
+    inverse = inverse.ravel()
+    open_edge = (counts[inverse] == 1).reshape(-1, 3)
+    # an edge is flat when every face on it is coplanar with this one: the smallest cosine over its faces
+    cos_min = np.full(len(counts), 1.0)
+    owner = np.repeat(np.arange(len(f)), 3)
+    first = np.full(len(counts), -1)
+    first[inverse[::-1]] = owner[::-1]  # one face per edge
+    np.minimum.at(cos_min, inverse, np.einsum("ij,ij->i", normals[owner], normals[first[inverse]]))
+    flat_edge = (cos_min[inverse] >= np.cos(FLAT_ANGLE)).reshape(-1, 3) & ~open_edge
+    # a corner is flat when every face around its vertex is coplanar with this face
+    vertex_cos = np.full(len(mesh.vertices), 1.0)
+    ref = np.zeros((len(mesh.vertices), 3))
+    ref[f.ravel()] = normals[owner]
+    np.minimum.at(vertex_cos, f.ravel(), np.einsum("ij,ij->i", normals[owner], ref[f.ravel()]))
+    vertex_open = np.zeros(len(mesh.vertices), dtype=bool)
+    vertex_open[edges[(counts[inverse] == 1)].ravel()] = True
+    flat_vertex = (vertex_cos >= np.cos(FLAT_ANGLE)) & ~vertex_open
+    flat_corner = flat_vertex[f]
+    bits = (open_edge * np.array([1, 2, 4])).sum(1) + (flat_edge * np.array([8, 16, 32])).sum(1)
+    return (bits + (flat_corner * np.array([64, 128, 256])).sum(1)).astype(np.int32)
 
 
 def signed_distances(mesh_wall: MeshWall, points: np.ndarray) -> np.ndarray:

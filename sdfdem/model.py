@@ -41,8 +41,14 @@ class Model:
     sdf_values: wp.array
     """All shapes' SDF grids, concatenated [m], float32, shape (sum of grid sizes,)."""
     sdf_smooth_offset: wp.array
-    """Under the patch model with a mesh wall: how far each shape's smooth surface lies outside its facets
+    """Under the patch model: how far each shape's smooth surface lies outside its facets
     (``Shape.smooth_offset``), on the same grids [m], float32, shape (sum of grid sizes,); else (1,)."""
+    sdf_smooth_values: wp.array
+    """Under the patch model: each shape's distance to its smooth surface, ``sdf_values`` less
+    ``sdf_smooth_offset`` (the patch model's pairs and mesh walls read it) [m], float32, same shape; else (1,)."""
+    sdf_smooth_normal: wp.array
+    """Under the patch model: each shape's smooth surface normal (``Shape.smooth_normals``), body frame, on the
+    same grids, vec3, shape (sum of grid sizes,); else (1,)."""
     shape_sdf_offset: wp.array
     """Start of each shape's grid in ``sdf_values``, int32, shape (S,)."""
     shape_sdf_dims: wp.array
@@ -82,6 +88,9 @@ class Model:
     shape_cell_reach: wp.array
     """How far outside the other body a shape's node may lie and its cell still touch it [m] (the
     largest ``w tan(30 deg) / 2 - s`` of its cells), float32, shape (S,)."""
+    shape_smooth_reach: wp.array
+    """Under the patch model, how far each shape's smooth surface lies outside its facets at most (the largest
+    of ``Shape.smooth_offset``) [m], float32, shape (S,); zeros otherwise."""
 
     # materials (pair tables, row-major over (material a, material b))
     material_pair_e_star: wp.array

@@ -88,6 +88,7 @@ class Shape:
     """Surface sampling nodes in the body frame [m], float64, shape (N, 3); the vertices by default."""
     _sdf: SdfGrid | None = field(default=None, repr=False)
     _smooth_offset: np.ndarray | None = field(default=None, repr=False)
+    _smooth_normals: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self):
         if self.nodes is None:
@@ -316,14 +317,53 @@ class Shape:
                                                      grid.values.shape, device)
         return self._smooth_offset
 
+    def smooth_normals(self, device=None) -> np.ndarray:
+        """The smooth surface's unit normal on the SDF grid's nodes (``sdf()``'s origin and dx), float32, shape
+        (nx, ny, nz, 3): at a node's closest surface point, its face's corner normals interpolated over the face
+        (a corner on a curved part of the surface takes its vertex's normal, :attr:`node_normals`; a corner on a
+        flat part, a crease or a corner takes the face's own normal, so a cube's faces keep theirs). The patch
+        model tilts a pair's cells against it: a continuous field, where the SDF's gradient turns across the
+        facets."""
+        if self._smooth_normals is None:
+            grid = self.sdf(device)
+            v = np.asarray(self.vertices, dtype=np.float64)
+            faces = np.asarray(self.faces, dtype=np.int64)
+            tri = v[faces]
+            weighted = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+            face_normal = weighted / np.maximum(np.linalg.norm(weighted, axis=1, keepdims=True), 1e-300)
+            normals = np.zeros_like(v)
+            areas = np.zeros(len(v))
+            for k in range(3):
+                np.add.at(normals, faces[:, k], weighted)
+                np.add.at(areas, faces[:, k], 0.5 * np.linalg.norm(weighted, axis=1) / 3.0)
+            normals = osculating_normals(v, faces, normals / np.linalg.norm(normals, axis=1, keepdims=True))
+            curved = surface_cells(v, normals, areas, faces)[:, 1] > 0.0
+            corners = np.where(curved[faces][..., None], normals[faces], face_normal[:, None, :])
+            self._smooth_normals = _build_normal_grid(v, faces, corners.reshape(-1, 3), grid.origin, grid.dx,
+                                                      grid.values.shape, device)
+        return self._smooth_normals
+
     @property
     def largest_flat_area(self) -> float:
         """Area [m^2] of the shape's largest flat face: coplanar adjacent triangles together (trimesh's
-        facets), or its largest triangle (the flat contact a face can make with a wall or a face)."""
+        facets), or its largest triangle (the flat contact a face can make with a wall or a face), of the
+        triangles with no corner on a curved part of the surface (whose cells the patch model integrates on
+        the surface's paraboloid, not as flat faces; 0 for a sphere's mesh)."""
         mesh = self.trimesh
-        faces = float(mesh.area_faces.max())
-        facets = mesh.facets_area
-        return max(faces, float(facets.max())) if len(facets) else faces
+        faces = np.asarray(self.faces)
+        if self.nodes.shape == self.vertices.shape and np.array_equal(self.nodes, self.vertices):
+            curved = self.node_cells[:, 1] > 0.0
+            flat_face = ~np.any(curved[faces], axis=1)
+        else:
+            flat_face = np.ones(len(faces), dtype=bool)
+        if not np.any(flat_face):
+            return 0.0
+        area = np.where(flat_face, mesh.area_faces, 0.0)
+        best = float(area.max())
+        for facet, facet_area in zip(mesh.facets, mesh.facets_area):
+            if np.all(flat_face[facet]):
+                best = max(best, float(facet_area))
+        return best
 
     def sdf(self, device=None) -> SdfGrid:
         """The shape's SDF grid, built on ``device`` on first use (then cached).
@@ -493,6 +533,27 @@ def _build_offset_grid(vertices, faces, kappa, origin, dx, dims, device) -> np.n
                       float(4.0 * np.linalg.norm(np.asarray(dims) * dx))],
               outputs=[out], device=dev)
     return out.numpy().reshape(nz, ny, nx).transpose(2, 1, 0).copy()
+
+
+def _build_normal_grid(vertices, faces, corner_normals, origin, dx, dims, device) -> np.ndarray:
+    """:meth:`Shape.smooth_normals` on the grid, (nx, ny, nz, 3) float32 (``corner_normals`` (3 F, 3): face f's
+    corner k at row 3 f + k)."""
+    import warp as wp
+
+    from .devices import resolve_device
+    from .kernels.sdf import smooth_normal_kernel
+
+    dev = device if isinstance(device, wp.Device) else resolve_device(device)
+    nx, ny, nz = (int(k) for k in dims)
+    mesh = wp.Mesh(points=wp.array(np.asarray(vertices, dtype=np.float32), dtype=wp.vec3, device=dev),
+                   indices=wp.array(np.asarray(faces, dtype=np.int32).ravel(), dtype=wp.int32, device=dev))
+    out = wp.empty(nx * ny * nz, dtype=wp.vec3, device=dev)
+    wp.launch(smooth_normal_kernel, dim=nx * ny * nz,
+              inputs=[mesh.id, wp.array(np.asarray(corner_normals, dtype=np.float32), dtype=wp.vec3, device=dev),
+                      wp.vec3(*np.asarray(origin, dtype=np.float32)), float(dx), nx, ny,
+                      float(4.0 * np.linalg.norm(np.asarray(dims) * dx))],
+              outputs=[out], device=dev)
+    return out.numpy().reshape(nz, ny, nx, 3).transpose(2, 1, 0, 3).copy()
 
 
 def _build_sdf_grid(vertices, faces, origin, dx, dims, device, name="mesh") -> np.ndarray:

@@ -159,7 +159,9 @@ def check_time_step(
     flat = math.inf
     if flat_area is not None:
         for m in np.unique(particle_material):
-            sel = particle_material == m
+            sel = (particle_material == m) & (np.asarray(flat_area) > 0.0)  # shapes with a flat face
+            if not np.any(sel):
+                continue
             k = int(np.argmin(mass[sel] / np.sqrt(flat_area[sel])))  # the lightest for its face
             mi, ai = float(mass[sel][k]), float(flat_area[sel][k])
             for other, m_star in [(materials[m], 0.5 * mi)] + [(materials[w], mi) for w in wall_materials]:

@@ -37,7 +37,9 @@ def test_a_small_drum_turns_its_bed_and_its_torque_balances_gravity(tmp_path):
     out = subprocess.run([sys.executable, "-m", "sdfdem.app.cli", "run", "drum", "--device", "cpu", "--quiet",
                           "--diameter", "0.04", "--length", "0.016", "--radius", "0.002", "--rpm", "60",
                           "--settle", "0.15", "--revolutions", "0.75", "--dt", "4e-5", "--subdivisions", "1",
-                          "--cells-across", "16", "--sample-every", "0.0004", "--json", "d.json"], cwd=tmp_path,
+                          "--cells-across", "16", "--sample-every", "0.0004", "--contact-model", "node",  # (the
+                          # scene's mechanics, under the paper's rule: the faster on the CPU)
+                          "--json", "d.json"], cwd=tmp_path,
                          capture_output=True, text=True,
                          timeout=900)
     assert out.returncode == 0, out.stderr

@@ -113,5 +113,5 @@ def test_normal_force_choice_compiles_different_kernels():
     paper = two_spheres().build("cpu", dt=1e-5, features=Features(normal_force="paper"))
     potential = two_spheres().build("cpu", dt=1e-5)
     assert potential.model.features.normal_force is NormalForce.POTENTIAL
-    assert "elastic_scale = grad_len" in generated_source(narrow_kernel(potential))
-    assert "elastic_scale = grad_len" not in generated_source(narrow_kernel(paper))
+    assert "elastic_scale = grad_c" in generated_source(narrow_kernel(potential))
+    assert "elastic_scale = grad_c" not in generated_source(narrow_kernel(paper))

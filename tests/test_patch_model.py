@@ -38,10 +38,12 @@ def hertz_error(m):
 
 @pytest.mark.parametrize("against", ["particle", "plane"])
 def test_patch_model_converges_to_hertz_as_nodes_are_refined(against):
-    """Worst of two orientations: the error of the largest force and of the contact time falls at
-    least fourfold from 642 to 10,242 nodes, and the elastic impact keeps its kinetic energy."""
-    errors = {level: max(hertz_error(impact(level, against, seed)) for seed in (0, 1)) for level in (3, 5)}
-    assert errors[5] < 0.25 * errors[3], errors
+    """Worst of two orientations: the error of the largest force and of the contact time falls from 162 to
+    642 to 10,242 nodes, to within 6 %, 2 % and 1 % of Hertz, and the elastic impact keeps its kinetic energy.
+    (Measured: pair 5.0 / 1.1 / 0.78 %, plane 1.7 / 0.84 / 0.19 %; the 64-cell SDF sets the floor.)"""
+    errors = {level: max(hertz_error(impact(level, against, seed)) for seed in (0, 1)) for level in (2, 3, 5)}
+    assert errors[5] < errors[3] < errors[2], errors
+    assert errors[2] < 0.06 and errors[3] < 0.02 and errors[5] < 0.01, errors
     for level in (3, 5):
         for seed in (0, 1):
             assert impact(level, against, seed)["kinetic_ratio"] == pytest.approx(1.0, abs=1e-2)
@@ -134,7 +136,7 @@ def test_a_face_on_a_plane_is_a_spring_of_the_faces_area():
 
 def test_the_guidance_shortens_the_time_step_for_flat_faces_under_the_patch_model():
     b, _ = flat_cube(0)
-    node = b.suggest_time_step()
+    node = b.suggest_time_step(features=Features(contact_model="node"))
     patch = b.suggest_time_step(features=PATCH)
     assert math.isinf(node.flat_contact_time)
     assert patch.suggested == pytest.approx(patch.flat_contact_time / 10.0)
@@ -143,6 +145,12 @@ def test_the_guidance_shortens_the_time_step_for_flat_faces_under_the_patch_mode
     b, shape = flat_cube(3)
     assert shape.largest_flat_area == pytest.approx(1e-4, rel=1e-6)
     assert b.suggest_time_step(features=PATCH).suggested == pytest.approx(patch.suggested, rel=1e-9)
+    # a sphere's mesh has no flat face: its cells lie on its paraboloids, its contacts are Hertzian
+    ball = Shape.icosphere(0.005, subdivisions=2, cells_across=16)
+    assert ball.largest_flat_area == 0.0
+    b = SceneBuilder()
+    b.add_particle(ball, Material(2000.0, 1e7, 0.2), (0.0, 0.0, 0.01))
+    assert math.isinf(b.suggest_time_step(features=PATCH).flat_contact_time)
 
 
 @functools.cache
@@ -154,29 +162,12 @@ RESTITUTION_CASES = [(e, level, against) for e in (0.1, 0.5, 0.9) for level in (
 
 
 @pytest.mark.parametrize("e, level, against", RESTITUTION_CASES)
-def test_patch_model_rebounds_near_the_input_restitution(e, level, against):
-    """The pair dashpot under the patch model: within 0.02 of e at 162 and 642 nodes on 32-cell SDFs
-    (0.016 the worst measured, a 162-node pair at e = 0.1; docs/accuracy.md#the-patch-model)."""
-    assert patch_rebound(level, e, against, "soft-slow") == pytest.approx(e, abs=0.02)
-
-
-WITHIN_001 = [(e, level, against) for (e, level, against) in RESTITUTION_CASES if (level, against) != (2, "pair")]
-
-
-@pytest.mark.parametrize("e, level, against", WITHIN_001)
 def test_patch_model_rebounds_within_001_of_the_input_restitution(e, level, against):
-    """The normal-model issue's target, met by 642-node pairs and by spheres on a wall: the dashpot's
-    exponent is the loading curve's mean, ``n = F delta / U - 1`` from the overlap energy U."""
+    """The normal-model issue's target, at 162 and 642 nodes on 32-cell SDFs, pairs and walls: the dashpot's
+    exponent is the loading curve's mean, ``n = F delta / U - 1`` from the overlap energy U (measured: pairs
+    0.095 / 0.498 / 0.900 at 162 nodes, walls 0.091 / 0.493 / 0.899; a 162-node pair rebounded up to 0.016
+    below e with its nodes as points)."""
     assert patch_rebound(level, e, against, "soft-slow") == pytest.approx(e, abs=0.01)
-
-
-@pytest.mark.xfail(strict=False, reason="a 162-node pair on 32-cell SDFs rebounds up to 0.016 below e (0.006 on "
-                   "64-cell SDFs, benchmarks.restitution): its contact is half a cell deep, where the trilinear field "
-                   "rounds the polyhedron's edges, so its loading curve is no power law and the dashpot's exponent, "
-                   "the curve's mean, is not the one that sets the rebound")
-@pytest.mark.parametrize("e", [0.1, 0.5, 0.9])
-def test_patch_model_rebounds_within_001_for_a_162_node_pair(e):
-    assert patch_rebound(2, e, "pair", "soft-slow") == pytest.approx(e, abs=0.01)
 
 
 def test_patch_model_sphere_rolls_down_an_incline_at_its_rolling_acceleration():
@@ -208,7 +199,15 @@ def test_patch_model_refuses_averaging_and_node_dashpots():
     with pytest.raises(InputError, match="friction_model='spring'"):
         Features(contact_model="patch", friction_model="regularised", friction=True)
     assert Features(contact_model="patch").reduction.value == "sum"
-    assert Features().reduction.value == "average"
+
+
+def test_the_patch_model_is_the_default_unless_a_choice_asks_for_the_papers_rule():
+    assert Features().contact_model.value == "patch" and Features().reduction.value == "sum"
+    for paper in ({"reduction": "average"}, {"reduction": "sum"}, {"normal_damping": "node"},
+                  {"friction_model": "regularised"}):
+        assert Features(**paper).contact_model.value == "node", paper
+    assert Features(reduction="average").reduction.value == "average"
+    assert Features(contact_model="node").reduction.value == "average"
 
 
 @pytest.mark.parametrize("level, bound", [(2, 5e-4), (3, 5e-4)])

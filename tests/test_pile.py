@@ -11,8 +11,11 @@ from sdfdem.scenes import get_scene
 from sdfdem.scenes.pile.scene import heap_angles
 
 #: a small column (110 beads of 162 nodes) released on a 6 cm plate: 0.65 s simulated
+# the scene's mechanics under the paper's rule: its heaps rest by 0.5 s; under the patch model (the default) the
+# spheres roll without the node lattice's bumps and the small heap still moves then (45 % of it at mu_r = 0.1,
+# 13 % at 1 s)
 SMALL = {"column_width": 0.03, "fill_height": 0.06, "plate_width": 0.06, "cells_across": 16, "settle": 0.15,
-         "collapse": 0.5}
+         "collapse": 0.5, "contact_model": "node"}
 
 
 def tent(angle_deg, plate=0.08, size=0.005, spacing=0.001):

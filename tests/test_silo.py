@@ -10,7 +10,8 @@ import pytest
 from sdfdem.scenes.silo.scene import beverloo
 
 SMALL = ["--diameter", "0.04", "--height", "0.05", "--orifice", "0.016", "--fill-height", "0.024", "--settle", "0.12",
-         "--discharge", "0.2", "--radius", "0.002", "--subdivisions", "1", "--cells-across", "16", "--dt", "3e-5"]
+         "--discharge", "0.2", "--radius", "0.002", "--subdivisions", "1", "--cells-across", "16", "--dt", "3e-5",
+         "--contact-model", "node"]  # the scene's mechanics, under the paper's rule (the faster on the CPU)
 
 
 def run(tmp_path, *extra):

@@ -34,8 +34,8 @@ def test_a_scaled_particle_moves_as_its_shape_built_at_that_size(features, devic
     assert np.allclose(a.masses(), b.masses(), rtol=1e-6)
     assert np.allclose(a.model.particle_inertia.numpy(), b.model.particle_inertia.numpy(), rtol=1e-5)
     assert np.allclose(a.model.particle_radius.numpy(), b.model.particle_radius.numpy(), rtol=1e-6)
-    a.step(3000)
-    b.step(3000)  # 30 ms: the impact is over, the resting one has settled
+    a.step(4000)
+    b.step(4000)  # 40 ms: the impact is over, the resting one has settled (the patch model's within 1e-4 of m g)
     va, vb = a.velocities(), b.velocities()
     assert np.linalg.norm(va[0] - va[1]) > 0.1 and va[0, 0] > 0.02, "they met and parted"
     assert np.allclose(va, vb, atol=1e-5 * 0.5), np.abs(va - vb).max()

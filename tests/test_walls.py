@@ -84,13 +84,14 @@ def test_dropped_particle_comes_to_rest_on_the_floor_with_normal_force_mg(kind, 
 @pytest.mark.parametrize("restitution", [0.3, 0.5, 0.8])
 def test_restitution_on_a_plane_matches_the_damped_hertz_model(restitution, device):
     """A sphere hits the plane head-on (no gravity); rebound speed / impact speed must equal the
-    restitution of the 1-D Hertz + viscous model (computed independently), which is the input e."""
+    restitution of the 1-D Hertz + viscous model (computed independently), which is the input e. The paper's
+    rule, whose single touching node is that model (the patch model's restitution: tests/test_patch_model.py)."""
     shape = Shape.icosphere(0.01, cells_across=32)  # vertex-down: a single node touches
     mat = Material(2000.0, 1e7, 0.2, restitution=restitution, friction=0.0)
     b = SceneBuilder()
     b.add_particle(shape, mat, position=(0.0, 0.0, 0.0105), velocity=(0.0, 0.0, -0.5))
     b.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), mat)
-    sim = b.build(device, dt=1e-6, features=Features(track_max_depth=True))
+    sim = b.build(device, dt=1e-6, features=Features(contact_model="node", track_max_depth=True))
     sim.step(5000)
     v = sim.velocities()[0]
     measured = v[2] / 0.5

@@ -64,9 +64,10 @@ class CollisionOptions(SceneOptions):
                             choices=[r.value for r in ContactReduction])
     normal_force: str = option("potential", "'potential' (energy-conserving, default) or 'paper' (unit normal, "
                                "eq. 8/10)", choices=[r.value for r in NormalForce])
-    contact_model: str = option("node", "'node' (the paper's Hertz per node), 'patch' (a pressure set by the contact's "
-                                "patch area; needs --reduction sum) or 'area' (Hertz-consistent pressure; needs "
-                                "--reduction sum)", choices=[r.value for r in ContactModel])
+    contact_model: str = option("node", "'node' (the paper's Hertz per node), 'patch' (the gradient of the contact's "
+                                "overlap energy, the library's default; needs --reduction sum) or 'area' "
+                                "(Hertz-consistent pressure; needs --reduction sum)",
+                                choices=[r.value for r in ContactModel])
     subdivisions: int | None = option(None, "icosphere level of the sphere (default 2: 162 nodes; 6: 40,962)", type=int,
                                       low=0, high=7)
     sample_every: int = option(10, "steps between samples of the time series", low=1)
@@ -96,10 +97,10 @@ class CollisionScene(Scene):
         else:
             rng = np.random.default_rng(options.seed)
             q_left, q_right = random_quaternion(rng), random_quaternion(rng)
-        # against a wall under the patch model the sphere's nodes are cells, whose corners reach past its nodes
-        cells = options.contact_model == "patch" and options.against in ("plane", "mesh")
+        # under the patch model the bodies' nodes are cells, whose corners may reach past the nodes
+        cells = options.contact_model == "patch"
         reach_left = _extent_along_x(shape, q_left, +1.0, cells, options.cell_split)
-        reach_right = _extent_along_x(shape, q_right, -1.0)
+        reach_right = _extent_along_x(shape, q_right, -1.0, cells, options.cell_split)
         from sdfdem.builder import SceneBuilder
 
         b = SceneBuilder()

@@ -33,10 +33,9 @@ import numpy as np
 
 from sdfdem.app.scene import Scene, option
 from sdfdem.errors import InputError
-from sdfdem.features import Features
 from sdfdem.mesh_walls import cylinder_shell, default_node_spacing
 from sdfdem.motion import WallMotion
-from sdfdem.scenes.beads import BeadOptions, bead_material, bead_shape
+from sdfdem.scenes.beads import BeadOptions, bead_features, bead_material, bead_shape
 from sdfdem.transforms import random_quaternion
 
 G = 9.81
@@ -119,7 +118,7 @@ class DrumScene(Scene):
         ends = turning if (o.end_walls == "rotating" and o.rpm > 0) else None
         b.add_plane((0.0, -0.5 * o.length, 0.0), (0.0, 1.0, 0.0), material, name="front", motion=ends)
         b.add_plane((0.0, 0.5 * o.length, 0.0), (0.0, -1.0, 0.0), material, name="back", motion=ends)
-        features = Features(friction_model=o.friction_model)
+        features = bead_features(o)
         self._inner, self._shape = inner, shape
         return b, {"dt": o.dt, "features": features, "neighbors_per_particle": 32}
 

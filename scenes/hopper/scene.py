@@ -42,7 +42,7 @@ import numpy as np
 from sdfdem.app.scene import MAX_CELLS_ACROSS, Scene, SceneOptions, option
 from sdfdem.builder import SceneBuilder
 from sdfdem.errors import InputError
-from sdfdem.features import ContactReduction, Features, SdfSampler
+from sdfdem.features import ContactModel, ContactReduction, Features, SdfSampler
 from sdfdem.materials import Material
 from sdfdem.shapes import Shape
 from sdfdem.transforms import random_quaternion
@@ -201,8 +201,9 @@ class HopperScene(Scene):
             "opening_offset": off,
         }
         self._shape = shape
-        features = Features(reduction=options.reduction, sampler=options.sampler, friction_model=options.friction,
-                            normal_damping="node")  # the paper's eq. 13
+        features = Features(contact_model=ContactModel.NODE_HERTZ, reduction=options.reduction,  # the paper's rule,
+                            sampler=options.sampler, friction_model=options.friction,
+                            normal_damping="node")  # and its eq. 13
         return b, {"dt": options.dt, "friction_speed": options.friction_speed, "features": features}
 
     def after_build(self, sim):

@@ -38,9 +38,8 @@ import numpy as np
 
 from sdfdem.app.scene import Scene, option
 from sdfdem.errors import InputError
-from sdfdem.features import Features
 from sdfdem.open_system import Box
-from sdfdem.scenes.beads import BeadOptions, bead_material, bead_shape
+from sdfdem.scenes.beads import BeadOptions, bead_features, bead_material, bead_shape
 from sdfdem.scenes.hopper.analysis import pile_flanks, resting_mask, upper_contour, world_vertices
 from sdfdem.transforms import random_quaternion
 
@@ -105,7 +104,7 @@ class PileScene(Scene):
         below = o.plate_thickness + 4.0 * r  # what ran off the plate leaves the scene under it
         b.add_outlet(Box((0.0, 0.0, -below - 0.5), (o.plate_width + 2.0, o.slot + 2.0, 1.0)), name="below")
         self._shape = shape
-        return b, {"dt": o.dt, "features": Features(friction_model=o.friction_model), "neighbors_per_particle": 32}
+        return b, {"dt": o.dt, "features": bead_features(o), "neighbors_per_particle": 32}
 
     def after_build(self, sim):
         self._series = {"t": [], "kinetic": [], "on_plate": [], "moving": []}

@@ -26,10 +26,9 @@ import numpy as np
 
 from sdfdem.app.scene import Scene, option
 from sdfdem.errors import InputError
-from sdfdem.features import Features
 from sdfdem.mesh_walls import annulus, cylinder_shell, default_node_spacing
 from sdfdem.open_system import Box, Disc
-from sdfdem.scenes.beads import BeadOptions, bead_material, bead_shape
+from sdfdem.scenes.beads import BeadOptions, bead_features, bead_material, bead_shape
 from sdfdem.transforms import random_quaternion
 
 G = 9.81
@@ -113,7 +112,7 @@ class SiloScene(Scene):
                         shape, material, rate, start=o.settle, capacity=capacity, seed=o.seed + 1,
                         velocity=(0.0, 0.0, -0.2), name="refill")
         self._shape, self._material, self._inner = shape, material, inner
-        return b, {"dt": o.dt, "features": Features(friction_model=o.friction_model), "neighbors_per_particle": 32}
+        return b, {"dt": o.dt, "features": bead_features(o), "neighbors_per_particle": 32}
 
     def after_build(self, sim):
         self._series = {"t": [], "out_mass": [], "out_count": [], "in_scene": [], "bed_top": []}
