@@ -41,6 +41,8 @@ def main(argv=None):
     p.add_argument("--rolling-friction", type=float, nargs=2, default=(0.0, 0.15), metavar=("LOW", "HIGH"))
     p.add_argument("--fix-friction", type=float, default=None,
                    help="calibrate only the rolling friction, with this sliding friction")
+    p.add_argument("--contact-model", default="patch", choices=["patch", "node"],
+                   help="the pile's normal contact model (patch, the default; node, the paper's rule)")
     p.add_argument("--out", default="calibration/repose")
     p.add_argument("--report", default=None, help="also write the summary JSON and a plot here (a folder)")
     args = p.parse_args(argv)
@@ -52,7 +54,7 @@ def main(argv=None):
     from sdfdem.io.metrics import platform_info
 
     parameters = {"rolling_friction": tuple(args.rolling_friction)}
-    fixed = {}
+    fixed = {"contact_model": args.contact_model}
     if args.fix_friction is None:
         parameters = {"friction": tuple(args.friction), **parameters}
     else:
