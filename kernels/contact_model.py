@@ -364,50 +364,15 @@ def patch_cell(depth: float, area: float, normal_a: wp.vec3, normal_b: wp.vec3, 
     return out
 
 
-@wp.struct
-class SubCell:
-    """One of a curved node cell's ``split`` x ``split`` cells (:func:`sub_cell`), body frame."""
-
-    position: wp.vec3
-    """Its centre on the node's osculating paraboloid [m]."""
-    normal: wp.vec3
-    """The paraboloid's unit normal there."""
-    cell: wp.vec2
-    """(side [m], sag [m]) of its own cell (:func:`patch_cell`)."""
-
-
-@wp.func
-def cell_tangents(normal: wp.vec3) -> wp.mat33:
-    """Rows: two unit tangents t1, t2 of a node's cell and its normal (t1 = n x e_x, or n x e_y where n lies
-    within 26 deg of e_x; as :func:`sdfdem.shapes.sub_cells`)."""
-    axis = wp.vec3(1.0, 0.0, 0.0)
-    if wp.abs(normal[0]) >= 0.9:
-        axis = wp.vec3(0.0, 1.0, 0.0)
-    t1 = wp.normalize(wp.cross(normal, axis))
-    return wp.matrix_from_rows(t1, wp.cross(normal, t1), normal)
-
-
-@wp.func
-def sub_cell(node: wp.vec3, frame: wp.mat33, cell: wp.vec2, split: int, k: int) -> SubCell:
-    """Cell ``k`` (row-major, < split^2) of a node's curved cell split ``split`` x ``split``: the node's square
-    of side w (``cell[0]``) on the paraboloid ``h = -kappa r^2 / 2`` that osculates the surface at ``node``
-    (``frame``: :func:`cell_tangents` of its normal; kappa = 12 s / w^2 from the cell's sag s = ``cell[1]``),
-    cut into squares of side w / split, each centred on the paraboloid, normal to it there, with its own
-    sag ``kappa (w / split)^2 / 12``. A flat tilted cell reaches past the curved surface at its far edge by
-    about ``kappa w^2 / 24``; its split cells by 1 / split^2 of that."""
-    out = SubCell()
-    w = cell[0]
-    kappa = 12.0 * cell[1] / (w * w)
-    side = w / float(split)
-    xi = side * (float(k % split) + 0.5) - 0.5 * w
-    eta = side * (float(k // split) + 0.5) - 0.5 * w
-    t1 = wp.vec3(frame[0, 0], frame[0, 1], frame[0, 2])
-    t2 = wp.vec3(frame[1, 0], frame[1, 1], frame[1, 2])
-    n = wp.vec3(frame[2, 0], frame[2, 1], frame[2, 2])
-    out.position = node + xi * t1 + eta * t2 - (0.5 * kappa * (xi * xi + eta * eta)) * n
-    out.normal = wp.normalize(n + kappa * (xi * t1 + eta * t2))
-    out.cell = wp.vec2(side, kappa * side * side / 12.0)
-    return out
+def split_cell_reach(split: int) -> tuple[float, float, float]:
+    """How far a node's ``split`` x ``split`` cells reach past it, as multiples (across, corner, drop): their
+    centres lie within ``across w`` of the node across its square (``sqrt(2) (split - 1) / (2 split)``, the
+    diagonal of the outermost centres), their corners ``corner w`` past their centres at the tilt's cap
+    (``tan(30 deg) / (2 split)``) and their centres ``drop s`` behind the tangent plane (``3 (split - 1)^2 /
+    split^2`` of the node's sag s: ``kappa r^2 / 2`` at the outermost). A cull by these bounds skips no cell
+    that can touch (:func:`sdfdem.shapes.node_cell_reach`, the kernels' per-node culls)."""
+    n = float(split)
+    return (2.0**0.5 * (n - 1.0) / (2.0 * n), 0.5773503 / (2.0 * n), 3.0 * (n - 1.0) ** 2 / (n * n))
 
 
 @wp.func

@@ -25,14 +25,13 @@ from .contact_model import (
     REVERSED_COSINE,
     REVERSED_MIN_DEPTH,
     PatchCell,
-    cell_tangents,
     make_contact_elastic,
     make_contact_energy,
     make_contact_force,
     make_contact_stiffness,
     patch_cell,
     patch_share,
-    sub_cell,
+    split_cell_reach,
 )
 from .pipeline import NODE_CLUSTER, module_options
 from .sdf import SdfSample, normal_sample, sdf_sample, sdf_sample_texture, sdf_sample_volume
@@ -81,6 +80,7 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
     split = f.cell_split if patch else 1  # under the patch model a curved node's cell is split x split cells
     split_cells = split * split
     split_f = float(split)
+    reach_across, reach_corner, reach_drop = split_cell_reach(split)
 
     @wp.func
     def sample_field(sdf_values: wp.array(dtype=float), sdf_smooth_values: wp.array(dtype=float),
@@ -127,6 +127,8 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
         node_area: wp.array(dtype=float),
         node_normal: wp.array(dtype=wp.vec3),
         node_cell: wp.array(dtype=wp.vec2),
+        node_sub_position: wp.array(dtype=wp.vec3),
+        node_sub_normal: wp.array(dtype=wp.vec3),
         shape_cell_reach: wp.array(dtype=float),
         shape_smooth_reach: wp.array(dtype=float),
         shape_cluster_start: wp.array(dtype=int),
@@ -295,7 +297,8 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                         cell = node_cell[nodes_b + node]
                         if wp.static(scaled):
                             cell = s_b * cell
-                        if depth <= -(wp.static(0.71 + 0.5 * 0.5773503 / split_f) * cell[0] + 3.0 * cell[1]):
+                        if depth <= -(wp.static(reach_across + reach_corner) * cell[0]
+                                      + wp.static(reach_drop) * cell[1]):
                             continue  # no cell of it can reach A at any tilt (sdfdem.shapes.node_cell_reach)
                     else:
                         if depth <= 0.0:
@@ -310,18 +313,23 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                             # the force pushes B's node out of B: deep past A's medial axis, the contact pulls
                             reversed_count = reversed_count + 1
                             reversed_deepest = wp.max(reversed_deepest, depth)
-                    frame = wp.mat33(0.0)
+                    normal_in_b = wp.vec3(0.0)  # A's normal at the node, in B's frame (the split cells' cull)
+                    sub_first = int(0)  # the node's first split cell (Model.node_sub_position)
+                    sub_cell_c = wp.vec2(0.0)  # a split cell's side and sag
                     if wp.static(patch):
                         if wp.static(split > 1):
                             if cell[1] > 0.0:  # a curved cell, split on its paraboloid, culled as on a wall
                                 facing = -wp.dot(normal, normal_b)
                                 across = wp.sqrt(wp.max(1.0 - facing * facing, 0.0))
-                                reach_k = (0.71 * across + 0.5 * PATCH_TILT_MAX / wp.static(split_f)) * cell[0]
-                                reach_k = reach_k + wp.max(-facing, 0.0) * 3.0 * cell[1]
+                                reach_k = (wp.static(reach_across) * across + wp.static(reach_corner)) * cell[0]
+                                reach_k = reach_k + wp.max(-facing, 0.0) * wp.static(reach_drop) * cell[1]
                                 if depth <= -reach_k:
                                     continue
                                 cells_here = wp.static(split_cells)
-                                frame = cell_tangents(node_normal[nodes_b + node])
+                                normal_in_b = wp.quat_rotate_inv(q_b, normal)
+                                sub_first = (nodes_b + node) * wp.static(split_cells)
+                                sub_cell_c = wp.vec2(cell[0] / wp.static(split_f),
+                                                     cell[1] / wp.static(split_f * split_f))
                         if cells_here == 1:
                             if depth <= cell[1] - 0.5 * PATCH_TILT_MAX * cell[0]:
                                 continue  # its cell's deepest corner outside A at any tilt
@@ -338,13 +346,15 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                         weight_c = area_weight
                         if wp.static(patch and split > 1):
                             if cells_here > 1:
-                                sc = sub_cell(node_b, frame, cell, wp.static(split), sub)
-                                shift = wp.quat_rotate(q_b, sc.position - node_b)
+                                shift_b = node_sub_position[sub_first + sub]  # its centre on the paraboloid
+                                if wp.static(scaled):
+                                    shift_b = s_b * shift_b
+                                shift_b = shift_b - node_b
                                 # its depth in A's field at the node's tangent plane bounds it on a convex A:
                                 # its deepest corner outside at any tilt is skipped before it is sampled
-                                if depth - wp.dot(normal, shift) <= -0.5 * PATCH_TILT_MAX * sc.cell[0]:
+                                if depth - wp.dot(normal_in_b, shift_b) <= -0.5 * PATCH_TILT_MAX * sub_cell_c[0]:
                                     continue
-                                rel_c = rel + shift
+                                rel_c = rel + wp.quat_rotate(q_b, shift_b)
                                 p_c = wp.quat_rotate_inv(q_a, rel_c)
                                 if wp.static(scaled):
                                     p_c = p_c / s_a
@@ -356,14 +366,14 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                                 depth_c = -s_c.value
                                 if wp.static(scaled):
                                     depth_c = depth_c * s_a
-                                if depth_c <= sc.cell[1] - 0.5 * PATCH_TILT_MAX * sc.cell[0]:
+                                if depth_c <= sub_cell_c[1] - 0.5 * PATCH_TILT_MAX * sub_cell_c[0]:
                                     continue  # its deepest corner outside at any tilt
                                 grad_c = wp.length(s_c.gradient)
                                 if grad_c == 0.0:
                                     continue
                                 normal_c = wp.quat_rotate(q_a, s_c.gradient / grad_c)
-                                normal_bc = wp.quat_rotate(q_b, sc.normal)
-                                cell_c = sc.cell
+                                normal_bc = wp.quat_rotate(q_b, node_sub_normal[sub_first + sub])
+                                cell_c = sub_cell_c
                                 weight_c = area_weight / wp.static(float(split_cells))
                         pc = PatchCell()
                         tilt_grad = wp.vec3(0.0)  # rate of n_A . n_B with the point's place [1/m], world axes
@@ -570,7 +580,8 @@ def narrow_phase(model, state, contacts, pipe) -> None:
                 m.shape_sdf_dims, m.shape_sdf_origin, m.shape_sdf_dx,
                 m.shape_sdf_volume, m.shape_sdf_texture, m.shape_node_start, m.shape_node_count,
                 m.shape_inscribed_radius, m.node_position,
-                m.node_area, m.node_normal, m.node_cell, m.shape_cell_reach, m.shape_smooth_reach,
+                m.node_area, m.node_normal, m.node_cell, m.node_sub_position, m.node_sub_normal,
+                m.shape_cell_reach, m.shape_smooth_reach,
                 m.shape_cluster_start, m.node_cluster_centre, m.node_cluster_radius,
                 m.particle_shape, m.particle_material, m.particle_radius, m.particle_mass,
                 m.particle_scale, len(m.materials), m.material_pair_e_star, m.material_pair_damping,

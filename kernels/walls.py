@@ -48,7 +48,6 @@ from ..restitution import EXPONENT_STEP, EXPONENTS
 from .contact_model import (
     PATCH_TILT_MAX,
     PatchCell,
-    cell_tangents,
     make_contact_elastic,
     make_contact_energy,
     make_contact_force,
@@ -66,8 +65,8 @@ from .contact_model import (
     patch_factors,
     patch_share,
     patch_stiffness,
+    split_cell_reach,
     spread_share,
-    sub_cell,
 )
 from .pipeline import NODE_CLUSTER, module_options
 from .sdf import SdfSample, normal_sample, sdf_sample
@@ -449,7 +448,7 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
     pair_law = make_pair_law(f.damping, rolling)
     split = f.cell_split if patch else 1  # a curved cell is integrated as split x split cells
     split_cells = split * split
-    split_f = float(split)
+    reach_across, reach_corner, reach_drop = split_cell_reach(split)
 
     @wp.func
     def point_in_wall(kind: int, p_rel: wp.vec3, plane_normal: wp.vec3, q_w: wp.quat, half_extent: wp.vec3,
@@ -487,6 +486,8 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
         node_area: wp.array(dtype=float),
         node_normal: wp.array(dtype=wp.vec3),
         node_cell: wp.array(dtype=wp.vec2),
+        node_sub_position: wp.array(dtype=wp.vec3),
+        node_sub_normal: wp.array(dtype=wp.vec3),
         shape_cell_reach: wp.array(dtype=float),
         shape_cluster_start: wp.array(dtype=int),
         node_cluster_centre: wp.array(dtype=wp.vec3),
@@ -657,25 +658,28 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                         if cell[1] > 0.0:  # a curved cell, split on its paraboloid (sdfdem.shapes.node_cell_reach)
                             if wp.length_sq(n) == 0.0:
                                 continue  # beyond a mesh's query
-                            # how far past the node its cells may reach at its tilt: their centres lie within
-                            # 0.71 w of it across the cell, and kappa w^2 / 4 = 3 s behind its tangent plane,
-                            # their own corners w tan(30 deg) / (2 split) past their centres
+                            # how far past the node its cells may reach at its tilt (split_cell_reach): their
+                            # centres across the cell and behind its tangent plane, their corners past them
                             facing = -wp.dot(n, wp.quat_rotate(q, node_normal[first + k]))
                             across = wp.sqrt(wp.max(1.0 - facing * facing, 0.0))
-                            reach_k = (0.71 * across + 0.5 * PATCH_TILT_MAX / wp.static(split_f)) * cell[0]
-                            reach_k = reach_k + wp.max(-facing, 0.0) * 3.0 * cell[1]
+                            reach_k = (wp.static(reach_across) * across + wp.static(reach_corner)) * cell[0]
+                            reach_k = reach_k + wp.max(-facing, 0.0) * wp.static(reach_drop) * cell[1]
                             if depth <= -reach_k:
                                 continue
-                            frame = cell_tangents(node_normal[first + k])
+                            sub_first = (first + k) * wp.static(split_cells)  # its split cells (sub_cells)
+                            sub_cell_c = wp.vec2(cell[0] / wp.static(float(split)),
+                                                 cell[1] / wp.static(float(split * split)))
                             for sub in range(wp.static(split_cells)):
-                                sc = sub_cell(node_body, frame, cell, wp.static(split), sub)
-                                arm_s = wp.quat_rotate(q, sc.position)
+                                sub_body = node_sub_position[sub_first + sub]
+                                if wp.static(scaled):
+                                    sub_body = s_i * sub_body
+                                arm_s = wp.quat_rotate(q, sub_body)
                                 cs = point_in_wall(kind, centre_rel + arm_s, wall_normal[w], q_w, wall_half_extent[w],
                                                    wall_mesh[w], wall_half_thickness[w], side, MESH_NODE_REACH * r,
                                                    wall_face_boundary, wall_face_start[w])
-                                if cs.depth <= sc.cell[1] - 0.5 * PATCH_TILT_MAX * sc.cell[0]:
+                                if cs.depth <= sub_cell_c[1] - 0.5 * PATCH_TILT_MAX * sub_cell_c[0]:
                                     continue  # its deepest corner outside at any tilt
-                                normal_s = wp.quat_rotate(q, sc.normal)
+                                normal_s = wp.quat_rotate(q, node_sub_normal[sub_first + sub])
                                 arm_c = arm_s + (0.5 * cs.depth) * cs.normal  # contact point - particle centre
                                 v_s = v_i
                                 if wp.static(rotation):
@@ -684,7 +688,7 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                                     v_s = v_s - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm_c)
                                 acc = add_point(acc, cs.depth, cs.normal, arm_c, v_s,
                                                 area_weight / float(wp.static(split_cells)),
-                                                patch_share(cs.normal, normal_s), normal_s, sc.cell, -1.0, e_star,
+                                                patch_share(cs.normal, normal_s), normal_s, sub_cell_c, -1.0, e_star,
                                                 r, m_i, beta, mu, friction_speed, wp.vec3(0.0), wp.vec3(0.0))
                             continue
                     if depth <= cell[1] - 0.5 * PATCH_TILT_MAX * cell[0]:
@@ -908,7 +912,7 @@ def wall_contacts(model, state, control, contacts, pipe) -> None:
         dim=m.particle_count,
         inputs=[m.sdf_values, m.sdf_smooth_values, m.sdf_smooth_normal, m.shape_sdf_offset, m.shape_sdf_dims,
                 m.shape_sdf_origin, m.shape_sdf_dx, m.shape_node_start, m.shape_node_count, m.node_position,
-                m.node_area, m.node_normal, m.node_cell,
+                m.node_area, m.node_normal, m.node_cell, m.node_sub_position, m.node_sub_normal,
                 m.shape_cell_reach, m.shape_cluster_start, m.node_cluster_centre, m.node_cluster_radius,
                 m.particle_shape,
                 m.particle_material, m.particle_radius, m.particle_mass, m.particle_inv_inertia, m.particle_scale,

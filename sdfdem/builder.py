@@ -21,7 +21,7 @@ from .model import Contacts, Control, Model, State
 from .motion import STILL, WallMotion
 from .restitution import EXPONENTS, damping_ratios
 from .sdf_samplers import make_texture, make_volume
-from .shapes import Shape, node_cell_reach, node_clusters
+from .shapes import Shape, node_cell_reach, node_clusters, sub_cells
 from .transforms import quat_to_matrix
 
 #: Default regularisation speed of Coulomb friction (eq. 17) [m/s]; the paper does not state its value.
@@ -644,6 +644,9 @@ class SceneBuilder:
             est.add("smooth surfaces", 20 * cells, f"{cells:,} nodes x 20 B (patch model)")
         nodes = sum(self.shapes[s].node_count for s in used)
         est.add("surface nodes", 16 * nodes, f"{nodes:,} nodes")
+        if feats.patch and feats.cell_split > 1:  # each node's split cells: a centre and a normal
+            subs = nodes * feats.cell_split**2
+            est.add("split cells", 24 * subs, f"{subs:,} cells x 24 B (patch model)")
         meshes = [w.mesh for w in self.walls if w.mesh is not None]
         if meshes:
             from .mesh_walls import default_node_spacing
@@ -763,6 +766,8 @@ class SceneBuilder:
         area_parts, normal_parts, volume_ids, textures, handles = [], [], [], [], []
         cluster_start, centre_parts, radius_parts = [], [], []
         cell_parts, cell_reach = [], []
+        split = feats.cell_split if feats.patch else 1
+        sub_position_parts, sub_normal_parts = [], []  # the split cells, rigid in the body frame
         # the patch model's pairs and mesh walls read the particles' smooth surfaces (Shape.smooth_offset), and
         # its pairs' cells tilt against their smooth normals (Shape.smooth_normals)
         smooth_parts, smooth_normal_parts, smooth_reach = [], [], []
@@ -808,6 +813,10 @@ class SceneBuilder:
             normal_parts.append(np.asarray(shape.node_normals, dtype=np.float32)[order])
             cells = shape.node_cells
             cell_parts.append(cells[order])
+            if split > 1:
+                sub_p, sub_n, _ = sub_cells(np.asarray(shape.nodes, dtype=np.float64), shape.node_normals, cells, split)
+                sub_position_parts.append(sub_p[order].reshape(-1, 3))
+                sub_normal_parts.append(sub_n[order].reshape(-1, 3))
             cell_reach.append(float(np.max(node_cell_reach(cells, feats.cell_split), initial=0.0)))
             cluster_start.append(sum(len(c) for c in centre_parts))
             centre_parts.append(centres)
@@ -887,6 +896,10 @@ class SceneBuilder:
             node_area=arr(np.concatenate(area_parts).astype(np.float32), float),
             node_normal=arr(np.concatenate(normal_parts).astype(np.float32), wp.vec3),
             node_cell=arr(np.concatenate(cell_parts).astype(np.float32), wp.vec2),
+            node_sub_position=arr(np.concatenate(sub_position_parts).astype(np.float32) if split > 1
+                                  else np.zeros((1, 3), dtype=np.float32), wp.vec3),
+            node_sub_normal=arr(np.concatenate(sub_normal_parts).astype(np.float32) if split > 1
+                                else np.zeros((1, 3), dtype=np.float32), wp.vec3),
             shape_cell_reach=arr(np.asarray(cell_reach, dtype=np.float32), float),
             shape_smooth_reach=arr(np.asarray(smooth_reach if smooth else [0.0] * len(self.shapes), dtype=np.float32),
                                    float),

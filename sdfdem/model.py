@@ -85,6 +85,12 @@ class Model:
     node_cell: wp.array
     """The patch model's cell of each node (:func:`sdfdem.shapes.surface_cells`): (side of its square [m],
     0 on a crease or a corner; its mean height over the curved surface [m]), vec2, same shape."""
+    node_sub_position: wp.array
+    """Under the patch model with ``cell_split`` N > 1: each node's N x N split cells' centres on its
+    osculating paraboloid (:func:`sdfdem.shapes.sub_cells`), body frame [m], vec3, shape (nodes x N^2,), node k's
+    at k N^2 ..; (1,) otherwise. A split cell's side and sag are its node's cell's over N and N^2."""
+    node_sub_normal: wp.array
+    """... and their unit normals, body frame, vec3, same shape."""
     shape_cell_reach: wp.array
     """How far outside the other body a shape's node may lie and its cell still touch it [m] (the
     largest ``w tan(30 deg) / 2 - s`` of its cells), float32, shape (S,)."""

@@ -664,10 +664,13 @@ def osculating_normals(vertices: np.ndarray, faces: np.ndarray, normals: np.ndar
 
 
 def sub_cells(nodes: np.ndarray, normals: np.ndarray, cells: np.ndarray, split: int):
-    """Each node's cell split ``split`` x ``split`` on its osculating paraboloid, as the wall kernel does
-    (``kernels.contact_model.sub_cell``): positions (N, split^2, 3) [m], unit normals (N, split^2, 3) and
-    cells (N, split^2, 2) (side, sag) [m], from ``nodes`` (N, 3), unit ``normals`` (N, 3) and the nodes'
-    ``cells`` (N, 2) of :func:`surface_cells` (a node with sag 0 gives its flat cell's squares)."""
+    """Each node's cell split ``split`` x ``split`` on its osculating paraboloid ``h = -kappa r^2 / 2`` (kappa =
+    12 s / w^2 from the cell's sag s), each of side w / split centred on the paraboloid, normal to it there, with
+    its own sag ``kappa (w / split)^2 / 12``; the tangents are ``t1 = n x e_x`` (``n x e_y`` within 26 deg of
+    e_x) and ``t2 = n x t1``. The build uploads them for the kernels (``Model.node_sub_position``,
+    ``node_sub_normal``). Returns positions (N, split^2, 3) [m], unit normals (N, split^2, 3) and cells
+    (N, split^2, 2) (side, sag) [m], from ``nodes`` (N, 3), unit ``normals`` (N, 3) and the nodes' ``cells``
+    (N, 2) of :func:`surface_cells` (a node with sag 0 gives its flat cell's squares)."""
     n = np.asarray(normals, dtype=np.float64)
     axis = np.where(np.abs(n[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
     t1 = np.cross(n, axis)
@@ -690,17 +693,17 @@ def sub_cells(nodes: np.ndarray, normals: np.ndarray, cells: np.ndarray, split: 
 
 
 def node_cell_reach(cells: np.ndarray, split: int) -> np.ndarray:
-    """How far past its node a node's cell may touch a wall [m], shape (N,), the bound the wall kernel culls
+    """How far past its node a node's cell may touch another surface [m], shape (N,), the bound the kernels cull
     with (``cells`` (N, 2) of :func:`surface_cells`): a flat tilted cell ``w tan(30 deg) / 2 - s``; a curved
-    cell split on its paraboloid (``split`` > 1) ``(0.71 + tan(30 deg) / (2 split)) w + 3 s``, the largest of the
-    kernel's per-node bound at any tilt (its cells' centres within ``w / sqrt(2)`` of the node across it and
-    ``kappa w^2 / 4 = 3 s`` along its normal, their own corners ``w tan(30 deg) / (2 split)`` past them)."""
-    from .kernels.contact_model import PATCH_TILT_MAX
+    cell split on its paraboloid (``split`` > 1) ``(across + corner) w + drop s``, the largest of the kernels'
+    per-node bound at any tilt (``kernels.contact_model.split_cell_reach``: for split 3, 0.567 w + 1.33 s)."""
+    from .kernels.contact_model import PATCH_TILT_MAX, split_cell_reach
 
     w, sag = np.asarray(cells, dtype=np.float64).T
     flat = 0.5 * float(PATCH_TILT_MAX) * w - sag
     if split > 1:
-        return np.where(sag > 0.0, (0.71 + 0.5 * float(PATCH_TILT_MAX) / split) * w + 3.0 * sag, flat)
+        across, corner, drop = split_cell_reach(split)
+        return np.where(sag > 0.0, (across + corner) * w + drop * sag, flat)
     return flat
 
 
