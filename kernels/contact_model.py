@@ -50,7 +50,7 @@ def make_contact_force(damping: bool, friction: bool, model: str = "node", no_te
     ``model``: ``"node"`` (Hertz of the bounding radii at every point), ``"area"`` (the local pressure
     ``E* sqrt(d) / (pi sqrt(R*))`` times the node's area weight ``area_weight``, with a dashpot of the
     node's own stiffness ``d F_el / d d``, not calibrated to e) or ``"patch"`` (``area_weight * d``, which the
-    narrow phase and the walls replace by the rates of the contact's overlap moments, :func:`patch_point`,
+    narrow phase and the walls replace by the rates of the contact's overlap moments, :func:`patch_cell`,
     whose pair sums :func:`patch_factors` combines; its damping is the pair dashpot's, so ``damping`` must be
     False with it).
 
@@ -250,15 +250,6 @@ def patch_share(normal_a: wp.vec3, normal_b: wp.vec3) -> float:
     the depth, so it keeps the overlap energy a function of the pose (up to its slow change with the angle)."""
     c = wp.dot(normal_a, normal_b)  # squared: a shell's node normal may face either way
     return c * c
-
-
-@wp.func
-def patch_point(depth: float, area: float) -> wp.vec4:
-    """One contact point's part of the patch model's moments and their rates with its depth ``depth`` [m]
-    (``area`` [m^2]: its area weight times its :func:`patch_share`): (dT/dd [m^4], dQ/dd [m^3], T_k [m^5],
-    Q_k [m^4])."""
-    d2 = depth * depth
-    return wp.vec4(area * d2, area * depth, area * d2 * depth / 3.0, 0.5 * area * d2)
 
 
 #: Largest tilt (tangent of the angle) between a node's cell and the other surface that the cell model

@@ -141,6 +141,44 @@ class SdfSample:
     """Gradient of the trilinear interpolant [1] (eq. 8), not normalised."""
 
 
+@wp.struct
+class GridStencil:
+    """Where a body-frame point falls in a shape's grid (:func:`grid_stencil`)."""
+
+    inside: int
+    """1 when the point has a full trilinear stencil (cell (i, i + 1) inside [0, n - 1] on every axis)."""
+    base: int
+    """Flat index of the stencil's corner (0, 0, 0) (the shape's offset included)."""
+    sy: int
+    """Flat stride of +1 along y (nx)."""
+    sz: int
+    """Flat stride of +1 along z (nx ny)."""
+    frac: wp.vec3
+    """The point's place in its cell, each in [0, 1)."""
+
+
+@wp.func
+def grid_stencil(offset: int, dims: wp.vec3i, origin: wp.vec3, dx: float, p: wp.vec3) -> GridStencil:
+    """The trilinear stencil of body-frame ``p`` in a grid of the shared layout (module doc): every grid
+    sampler (the SDF, its smooth offset and distance, the smooth normals) reads its eight corners from it."""
+    out = GridStencil()
+    u = (p - origin) / dx
+    if u[0] < 0.0 or u[1] < 0.0 or u[2] < 0.0:
+        return out
+    if u[0] >= float(dims[0] - 1) or u[1] >= float(dims[1] - 1) or u[2] >= float(dims[2] - 1):
+        return out
+    nx = dims[0]
+    ix = int(wp.floor(u[0]))
+    iy = int(wp.floor(u[1]))
+    iz = int(wp.floor(u[2]))
+    out.inside = 1
+    out.base = offset + ix + nx * (iy + dims[1] * iz)
+    out.sy = nx
+    out.sz = nx * dims[1]
+    out.frac = wp.vec3(u[0] - float(ix), u[1] - float(iy), u[2] - float(iz))
+    return out
+
+
 @wp.func
 def sdf_sample(
     sdf_values: wp.array(dtype=float),
@@ -160,24 +198,15 @@ def sdf_sample(
     out.inside_grid = 0
     out.value = 0.0
     out.gradient = wp.vec3(0.0)
-    u = (p - origin) / dx
-    nx = dims[0]
-    ny = dims[1]
-    nz = dims[2]
-    # reject before any memory access: a stencil needs cell (i, i + 1) inside [0, n - 1]
-    if u[0] < 0.0 or u[1] < 0.0 or u[2] < 0.0:
+    st = grid_stencil(offset, dims, origin, dx, p)
+    if st.inside == 0:  # rejected before any memory access
         return out
-    if u[0] >= float(nx - 1) or u[1] >= float(ny - 1) or u[2] >= float(nz - 1):
-        return out
-    ix = int(wp.floor(u[0]))
-    iy = int(wp.floor(u[1]))
-    iz = int(wp.floor(u[2]))
-    x = u[0] - float(ix)
-    y = u[1] - float(iy)
-    z = u[2] - float(iz)
-    base = offset + ix + nx * (iy + ny * iz)
-    sy = nx
-    sz = nx * ny
+    base = st.base
+    sy = st.sy
+    sz = st.sz
+    x = st.frac[0]
+    y = st.frac[1]
+    z = st.frac[2]
     d000 = sdf_values[base]
     d100 = sdf_values[base + 1]
     d010 = sdf_values[base + sy]
@@ -234,20 +263,15 @@ def normal_sample(normals: wp.array(dtype=wp.vec3), offset: int, dims: wp.vec3i,
     ``p``: the trilinear interpolant normalised, and its rate with ``p``. Continuous in ``p``, so the patch
     model's cells tilted against it keep the overlap energy a continuous function of the poses."""
     out = NormalSample()
-    u = (p - origin) / dx
-    if _grid_coordinates_inside(dims, u) == 0:
+    st = grid_stencil(offset, dims, origin, dx, p)
+    if st.inside == 0:
         return out
-    nx = dims[0]
-    ny = dims[1]
-    ix = int(wp.floor(u[0]))
-    iy = int(wp.floor(u[1]))
-    iz = int(wp.floor(u[2]))
-    x = u[0] - float(ix)
-    y = u[1] - float(iy)
-    z = u[2] - float(iz)
-    base = offset + ix + nx * (iy + ny * iz)
-    sy = nx
-    sz = nx * ny
+    base = st.base
+    sy = st.sy
+    sz = st.sz
+    x = st.frac[0]
+    y = st.frac[1]
+    z = st.frac[2]
     n000 = normals[base]
     n100 = normals[base + 1]
     n010 = normals[base + sy]

@@ -640,8 +640,10 @@ class SceneBuilder:
         cells = sum(int(np.prod(self.shapes[s].sdf_layout()[0])) for s in used)
         copies = 2 if (sampler or feats.sampler.value) == "volume" else 1
         est.add("SDF grids", 4 * cells * copies, f"{len(used)} shape(s), {cells:,} nodes")
-        if feats.patch:  # the smooth surface on the same grids: its offset, its distance and its normal
-            est.add("smooth surfaces", 20 * cells, f"{cells:,} nodes x 20 B (patch model)")
+        if feats.patch:  # the smooth surface on the same grids: its distance and its normal (and its offset, for
+            # the volume and texture samplers)
+            per_node = 16 if (sampler or feats.sampler.value) == "dense" else 20
+            est.add("smooth surfaces", per_node * cells, f"{cells:,} nodes x {per_node} B (patch model)")
         nodes = sum(self.shapes[s].node_count for s in used)
         est.add("surface nodes", 16 * nodes, f"{nodes:,} nodes")
         if feats.patch and feats.cell_split > 1:  # each node's split cells: a centre and a normal
@@ -872,7 +874,9 @@ class SceneBuilder:
             gravity=self.gravity.copy(),
             friction_speed=friction_speed,
             sdf_values=arr(np.concatenate(sdf_parts), float),
-            sdf_smooth_offset=arr(np.concatenate(smooth_parts) if smooth else np.zeros(1, dtype=np.float32), float),
+            # the offset's own grid only where a sampler other than the dense one reads the polyhedral SDF
+            sdf_smooth_offset=arr(np.concatenate(smooth_parts) if smooth and sampler != "dense"
+                                  else np.zeros(1, dtype=np.float32), float),
             sdf_smooth_values=arr(np.concatenate(sdf_parts) - np.concatenate(smooth_parts) if smooth
                                   else np.zeros(1, dtype=np.float32), float),
             sdf_smooth_normal=arr(np.concatenate(smooth_normal_parts) if smooth else np.zeros((1, 3), dtype=np.float32),

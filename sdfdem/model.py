@@ -41,8 +41,8 @@ class Model:
     sdf_values: wp.array
     """All shapes' SDF grids, concatenated [m], float32, shape (sum of grid sizes,)."""
     sdf_smooth_offset: wp.array
-    """Under the patch model: how far each shape's smooth surface lies outside its facets
-    (``Shape.smooth_offset``), on the same grids [m], float32, shape (sum of grid sizes,); else (1,)."""
+    """Under the patch model with the volume or texture sampler: how far each shape's smooth surface lies outside
+    its facets (``Shape.smooth_offset``), on the same grids [m], float32, shape (sum of grid sizes,); else (1,)."""
     sdf_smooth_values: wp.array
     """Under the patch model: each shape's distance to its smooth surface, ``sdf_values`` less
     ``sdf_smooth_offset`` (the patch model's pairs and mesh walls read it) [m], float32, same shape; else (1,)."""

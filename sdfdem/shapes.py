@@ -89,6 +89,7 @@ class Shape:
     _sdf: SdfGrid | None = field(default=None, repr=False)
     _smooth_offset: np.ndarray | None = field(default=None, repr=False)
     _smooth_normals: np.ndarray | None = field(default=None, repr=False)
+    _surface: tuple | None = field(default=None, repr=False)
 
     def __post_init__(self):
         if self.nodes is None:
@@ -232,18 +233,37 @@ class Shape:
     def node_count(self) -> int:
         return int(self.nodes.shape[0])
 
+    def _nodes_are_vertices(self) -> bool:
+        return self.nodes.shape == self.vertices.shape and np.array_equal(self.nodes, self.vertices)
+
+    def _vertex_surface(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The vertices' areas (V,) [m^2], unit normals (V, 3) and cells (V, 2) [m] (:attr:`node_areas`,
+        :attr:`node_normals`, :attr:`node_cells` of the vertex nodes), computed on first use (the mesh does not
+        change after construction, as for the cached SDF)."""
+        if self._surface is None:
+            self._surface = self._compute_vertex_surface()
+        areas, normals, cells = self._surface
+        return areas.copy(), normals.copy(), cells.copy()
+
+    def _compute_vertex_surface(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        tri = self.vertices[self.faces]
+        weighted = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # face normal x twice its area
+        areas = np.zeros(len(self.vertices))
+        normals = np.zeros_like(self.vertices)
+        for k in range(3):
+            np.add.at(areas, self.faces[:, k], np.linalg.norm(weighted, axis=1) / 6.0)
+            np.add.at(normals, self.faces[:, k], weighted)
+        normals = osculating_normals(self.vertices, self.faces,
+                                     normals / np.linalg.norm(normals, axis=1, keepdims=True))
+        return areas, normals, surface_cells(self.vertices, normals, areas, self.faces)
+
     @property
     def node_areas(self) -> np.ndarray:
         """Surface area each node stands for [m^2], shape (N,): a third of the area of every triangle
         around the vertex (they sum to the surface area). Defined for the default nodes (the vertices)."""
-        if self.nodes.shape != self.vertices.shape or not np.array_equal(self.nodes, self.vertices):
+        if not self._nodes_are_vertices():
             raise InputError(f"shape {self.name!r}: node areas are defined for the vertex nodes only")
-        tri = self.vertices[self.faces]
-        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-        out = np.zeros(len(self.vertices))
-        for k in range(3):
-            np.add.at(out, self.faces[:, k], area / 3.0)
-        return out
+        return self._vertex_surface()[0]
 
     @property
     def node_normals(self) -> np.ndarray:
@@ -251,28 +271,21 @@ class Shape:
         part of the surface the normal of the sphere that best fits its ring of neighbours
         (:func:`osculating_normals`), at other vertex nodes (flat, creases, corners) the area-weighted normal of
         the faces around it, the normal of the nearest face for any other node."""
+        if self._nodes_are_vertices():
+            return self._vertex_surface()[1]
         tri = self.vertices[self.faces]
-        weighted = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # face normal x twice its area
-        if self.nodes.shape == self.vertices.shape and np.array_equal(self.nodes, self.vertices):
-            normals = np.zeros_like(self.vertices)
-            for k in range(3):
-                np.add.at(normals, self.faces[:, k], weighted)
-        else:
-            _, _, face = trimesh.proximity.closest_point(self.trimesh, self.nodes)
-            normals = weighted[face]
-        normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
-        if self.nodes.shape == self.vertices.shape and np.array_equal(self.nodes, self.vertices):
-            normals = osculating_normals(self.vertices, self.faces, normals)
-        return normals
+        weighted = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        _, _, face = trimesh.proximity.closest_point(self.trimesh, self.nodes)
+        return weighted[face] / np.linalg.norm(weighted[face], axis=1, keepdims=True)
 
     @property
     def node_cells(self) -> np.ndarray:
         """Each node's cell as the patch model integrates it (:func:`surface_cells`), shape (N, 2): (side
         of the square of its area [m], 0 on a crease or a corner; mean height of that tangent square over the
         curved surface [m]). Zeros (points) for nodes other than the vertices."""
-        if self.nodes.shape != self.vertices.shape or not np.array_equal(self.nodes, self.vertices):
+        if not self._nodes_are_vertices():
             return np.zeros((self.node_count, 2))
-        return surface_cells(self.vertices, self.node_normals, self.node_areas, self.faces)
+        return self._vertex_surface()[2]
 
     def wall_support(self, direction, cells: bool = False, split: int = 1) -> float:
         """How far [m] the body reaches from its centre along the body-frame ``direction`` (3,) toward a plane
@@ -311,7 +324,7 @@ class Shape:
         the smooth surface that the patch model's cells stand for (a mesh wall's own nodes read it)."""
         if self._smooth_offset is None:
             grid = self.sdf(device)
-            w, sag = self.node_cells.T
+            w, sag = self._vertex_surface()[2].T
             kappa = np.where(w > 0.0, 12.0 * sag / np.maximum(w * w, 1e-300), 0.0)
             self._smooth_offset = _build_offset_grid(self.vertices, self.faces, kappa, grid.origin, grid.dx,
                                                      grid.values.shape, device)
@@ -328,17 +341,9 @@ class Shape:
             grid = self.sdf(device)
             v = np.asarray(self.vertices, dtype=np.float64)
             faces = np.asarray(self.faces, dtype=np.int64)
-            tri = v[faces]
-            weighted = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-            face_normal = weighted / np.maximum(np.linalg.norm(weighted, axis=1, keepdims=True), 1e-300)
-            normals = np.zeros_like(v)
-            areas = np.zeros(len(v))
-            for k in range(3):
-                np.add.at(normals, faces[:, k], weighted)
-                np.add.at(areas, faces[:, k], 0.5 * np.linalg.norm(weighted, axis=1) / 3.0)
-            normals = osculating_normals(v, faces, normals / np.linalg.norm(normals, axis=1, keepdims=True))
-            curved = surface_cells(v, normals, areas, faces)[:, 1] > 0.0
-            corners = np.where(curved[faces][..., None], normals[faces], face_normal[:, None, :])
+            _, normals, cells = self._vertex_surface()
+            face_normal = np.asarray(self.trimesh.face_normals, dtype=np.float64)
+            corners = np.where((cells[:, 1] > 0.0)[faces][..., None], normals[faces], face_normal[:, None, :])
             self._smooth_normals = _build_normal_grid(v, faces, corners.reshape(-1, 3), grid.origin, grid.dx,
                                                       grid.values.shape, device)
         return self._smooth_normals
@@ -350,12 +355,8 @@ class Shape:
         triangles with no corner on a curved part of the surface (whose cells the patch model integrates on
         the surface's paraboloid, not as flat faces; 0 for a sphere's mesh)."""
         mesh = self.trimesh
-        faces = np.asarray(self.faces)
-        if self.nodes.shape == self.vertices.shape and np.array_equal(self.nodes, self.vertices):
-            curved = self.node_cells[:, 1] > 0.0
-            flat_face = ~np.any(curved[faces], axis=1)
-        else:
-            flat_face = np.ones(len(faces), dtype=bool)
+        curved = self._vertex_surface()[2][:, 1] > 0.0
+        flat_face = ~np.any(curved[np.asarray(self.faces)], axis=1)
         if not np.any(flat_face):
             return 0.0
         area = np.where(flat_face, mesh.area_faces, 0.0)
