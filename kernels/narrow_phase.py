@@ -6,12 +6,13 @@ once), so the launch size never depends on a host-side count (graph capture).
 Direction 0 tests the nodes of j in the SDF of i, direction 1 the nodes of i in the SDF of j.
 
 For a node P of body B that lies inside body A (SDF < 0): depth d = -SDF, normal n = normalised
-SDF gradient (outward of A, eq. 8) turned to the world frame, contact point x_c = P + (d/2) n (the
-midpoint of P and its projection on A's surface, eq. 9). Centres are float64; the geometry of a
-pair is computed in float32 relative to A's centre, so precision does not depend on the distance
-from the origin. The contact force on B (eqs. 10-17) and
-the torques about both centres (eq. 19) are added to the pair's accumulators by atomics; the pair
-reduction (``pair_reduce``) then averages (eq. 20) or sums them into the particles.
+SDF gradient (outward of A, eq. 8), contact point x_c = P + (d/2) n (the midpoint of P and its
+projection on A's surface, eq. 9). Centres are float64; the geometry of a pair is computed in
+float32 relative to A's centre and in A's frame (B's nodes turned in by q_A^-1 q_B, the sums turned
+to the world once per work item), so precision does not depend on the distance from the origin.
+The contact force on B (eqs. 10-17) and the torques about both centres (eq. 19) are added to the
+pair's accumulators by atomics; the pair reduction (``pair_reduce``) then averages (eq. 20) or sums
+them into the particles.
 
 Launch: :func:`narrow_phase` (zeroes the pair sums of the pairs found, then samples).
 """
@@ -34,7 +35,7 @@ from .contact_model import (
     split_cell_reach,
 )
 from .pipeline import NODE_CLUSTER, module_options
-from .sdf import SdfSample, normal_sample, sdf_sample, sdf_sample_texture, sdf_sample_volume
+from .sdf import SdfSample, normal_sample_rate, sdf_sample, sdf_sample_texture, sdf_sample_volume
 
 wp.set_module_options({"enable_backward": False})
 
@@ -258,6 +259,16 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
             cluster_first = shape_cluster_start[shape_b]
             d_ab_b = wp.quat_rotate_inv(q_b, d_ab)  # B's centre from A's, in B's frame: the tests below need
             # no rotation (|d_ab + R_b p| = |d_ab_b + p|); only the nodes inside A's bounding sphere are turned
+            # The points are worked in A's frame (its SDF, gradients and normals are there; B's nodes are turned
+            # in by one rotation, q_ab = q_a^-1 q_b) and the item's sums turned to the world once at the end. The
+            # frame is set up at the item's first node inside A's bounding sphere, the velocities at its first
+            # contact: most items have neither.
+            q_ab = wp.quat_identity()
+            d_ab_a = wp.vec3(0.0)  # B's centre from A's, A's frame
+            v_ab_a = wp.vec3(0.0)  # B's velocity less A's, A's frame
+            w_a_a = wp.vec3(0.0)  # the angular velocities, A's frame
+            w_b_a = wp.vec3(0.0)
+            framed = int(0)
             for cluster in range(first_node // cluster_size, (last_node + cluster_size - 1) // cluster_size):
                 # a cluster of the nodes of B (neighbours on the surface) whose bounding sphere misses A's
                 # bounding sphere: none of its nodes can touch A
@@ -274,8 +285,12 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                         node_b = s_b * node_b
                     if wp.length_sq(d_ab_b + node_b) >= reach_a * reach_a:
                         continue  # outside A's bounding sphere: rejected before any sampling
-                    rel = d_ab + wp.quat_rotate(q_b, node_b)
-                    p_a = wp.quat_rotate_inv(q_a, rel)
+                    if framed == 0:
+                        q_ab = wp.mul(wp.quat_inverse(q_a), q_b)
+                        d_ab_a = wp.quat_rotate_inv(q_a, d_ab)
+                        framed = 1
+                    rel = d_ab_a + wp.quat_rotate(q_ab, node_b)  # the node from A's centre, A's frame
+                    p_a = rel
                     if wp.static(scaled):
                         p_a = p_a / s_a  # into the shape's own frame and size
                     s = sample_field(sdf_values, sdf_smooth_values, sdf_smooth_offset, shape_sdf_volume,
@@ -306,8 +321,8 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                     grad_len = wp.length(s.gradient)
                     if grad_len == 0.0:
                         continue
-                    normal = wp.quat_rotate(q_a, s.gradient / grad_len)
-                    normal_b = wp.quat_rotate(q_b, node_normal[nodes_b + node])
+                    normal = s.gradient / grad_len
+                    normal_b = wp.quat_rotate(q_ab, node_normal[nodes_b + node])
                     if depth > 0.0:
                         if wp.dot(normal, normal_b) > REVERSED_COSINE and depth > reversed_min_depth:
                             # the force pushes B's node out of B: deep past A's medial axis, the contact pulls
@@ -326,7 +341,7 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                                 if depth <= -reach_k:
                                     continue
                                 cells_here = wp.static(split_cells)
-                                normal_in_b = wp.quat_rotate_inv(q_b, normal)
+                                normal_in_b = wp.quat_rotate_inv(q_ab, normal)
                                 sub_first = (nodes_b + node) * wp.static(split_cells)
                                 sub_cell_c = wp.vec2(cell[0] / wp.static(split_f),
                                                      cell[1] / wp.static(split_f * split_f))
@@ -354,8 +369,8 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                                 # its deepest corner outside at any tilt is skipped before it is sampled
                                 if depth - wp.dot(normal_in_b, shift_b) <= -0.5 * PATCH_TILT_MAX * sub_cell_c[0]:
                                     continue
-                                rel_c = rel + wp.quat_rotate(q_b, shift_b)
-                                p_c = wp.quat_rotate_inv(q_a, rel_c)
+                                rel_c = rel + wp.quat_rotate(q_ab, shift_b)
+                                p_c = rel_c
                                 if wp.static(scaled):
                                     p_c = p_c / s_a
                                 s_c = sample_field(sdf_values, sdf_smooth_values, sdf_smooth_offset,
@@ -371,38 +386,42 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                                 grad_c = wp.length(s_c.gradient)
                                 if grad_c == 0.0:
                                     continue
-                                normal_c = wp.quat_rotate(q_a, s_c.gradient / grad_c)
-                                normal_bc = wp.quat_rotate(q_b, node_sub_normal[sub_first + sub])
+                                normal_c = s_c.gradient / grad_c
+                                normal_bc = wp.quat_rotate(q_ab, node_sub_normal[sub_first + sub])
                                 cell_c = sub_cell_c
                                 weight_c = area_weight / wp.static(float(split_cells))
                         pc = PatchCell()
                         tilt_grad = wp.vec3(0.0)  # rate of n_A . n_B with the point's place [1/m], world axes
                         if wp.static(patch):  # its cell, tilted against A's smooth normal there
-                            smooth = normal_sample(sdf_smooth_normal, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_c)
+                            smooth = normal_sample_rate(sdf_smooth_normal, sdf_offset, sdf_dims, sdf_origin, sdf_dx,
+                                                        p_c, 0)
                             normal_a = normal_c
                             if wp.length_sq(smooth.normal) > 0.0:
-                                normal_a = wp.quat_rotate(q_a, smooth.normal)
-                                tilt_grad = wp.quat_rotate(
-                                    q_a, wp.transpose(smooth.jacobian) * wp.quat_rotate_inv(q_a, normal_bc))
-                                if wp.static(scaled):
-                                    tilt_grad = tilt_grad / s_a
+                                normal_a = smooth.normal
                             pc = patch_cell(depth_c, patch_share(normal_a, normal_bc) * weight_c, normal_a,
                                             normal_bc, cell_c)
                             if pc.reach <= 0.0:
-                                continue
+                                continue  # (most cells that pass the culls above: the normal's rate is not needed)
+                            if wp.length_sq(smooth.normal) > 0.0:
+                                smooth = normal_sample_rate(sdf_smooth_normal, sdf_offset, sdf_dims, sdf_origin,
+                                                            sdf_dx, p_c, 1)
+                                tilt_grad = wp.transpose(smooth.jacobian) * normal_bc
+                                if wp.static(scaled):
+                                    tilt_grad = tilt_grad / s_a
                             depth_max = wp.max(depth_max, pc.reach)
                         else:
                             depth_max = wp.max(depth_max, depth_c)
+                        if count == 0:
+                            v_ab_a = wp.quat_rotate_inv(q_a, particle_velocity_in[b] - particle_velocity_in[a])
+                            if wp.static(rotation):
+                                w_a_a = wp.quat_rotate_inv(q_a, particle_angular_velocity_in[a])
+                                w_b_a = wp.quat_rotate_inv(q_a, particle_angular_velocity_in[b])
                         count = count + 1
                         arm_a = rel_c + (0.5 * depth_c) * normal_c  # contact point x_c - x_a (eq. 9)
-                        arm_b = arm_a - d_ab  # x_c - x_b
-                        v_rel = particle_velocity_in[b] - particle_velocity_in[a]
+                        arm_b = arm_a - d_ab_a  # x_c - x_b
+                        v_rel = v_ab_a
                         if wp.static(rotation):
-                            v_rel = (
-                                v_rel
-                                + wp.cross(particle_angular_velocity_in[b], arm_b)
-                                - wp.cross(particle_angular_velocity_in[a], arm_a)
-                            )
+                            v_rel = v_rel + wp.cross(w_b_a, arm_b) - wp.cross(w_a_a, arm_a)
                         elastic_scale = float(1.0)
                         if wp.static(potential_normal):
                             elastic_scale = grad_c
@@ -455,6 +474,24 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                             wr2_sum = wr2_sum + w * wp.dot(arm_a, arm_a)
             if count == 0:
                 continue
+            # the sums to the world frame
+            f_sum = wp.quat_rotate(q_a, f_sum)
+            if wp.static(rotation):
+                t_a_sum = wp.quat_rotate(q_a, t_a_sum)
+                t_b_sum = wp.quat_rotate(q_a, t_b_sum)
+            if wp.static(pair_damping):
+                g_sum = wp.quat_rotate(q_a, g_sum)
+                if wp.static(rotation):
+                    g_t_a = wp.quat_rotate(q_a, g_t_a)
+                    g_t_b = wp.quat_rotate(q_a, g_t_b)
+            if wp.static(sums):
+                wn_sum = wp.quat_rotate(q_a, wn_sum)
+                wx_sum = wp.quat_rotate(q_a, wx_sum)
+            if wp.static(patch):
+                u_sum = wp.quat_rotate(q_a, u_sum)
+                if wp.static(rotation):
+                    u_t_a = wp.quat_rotate(q_a, u_t_a)
+                    u_t_b = wp.quat_rotate(q_a, u_t_b)
             wp.atomic_max(pair_depth_out, p, depth_max)
             if reversed_count > 0:
                 wp.atomic_add(reversed_out, 0, reversed_count)
