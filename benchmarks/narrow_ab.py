@@ -55,7 +55,8 @@ def compare(old, n: int, kind: str, model: str, device, settle: int, steps: int,
     return {"n": n, "kind": kind, "model": model, "device": sim.device.name, "warp": wp.config.version,
             "cpu": platform.processor() or platform.machine(), "pairs": sim.pair_count(),
             "contacts": sim.contact_count(), "old_ms": round(1e3 * best["old"], 4),
-            "new_ms": round(1e3 * best["new"], 4), "new_over_old": round(best["new"] / best["old"], 4)}
+            "new_ms": round(1e3 * best["new"], 4), "new_over_old": round(best["new"] / best["old"], 4),
+            "old_kernels": os.path.abspath(old.__file__), "new_kernels": os.path.abspath(narrow.__file__)}
 
 
 def main(argv=None):

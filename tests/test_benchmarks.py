@@ -61,3 +61,22 @@ def test_stability_table_collects_the_figures_the_cases_record(tmp_path):
     assert far["outcome"] == "passed" and far["figures"]["dt_s"] == 2e-5
     assert 0.0 <= far["figures"]["position_difference_m"] < 1e-7, "the figure the test asserts on"
     assert "| `test_scene_far_from_the_origin" in (tmp_path / "stability_cpu.md").read_text()
+
+
+def test_narrow_ab_runs_an_older_trees_kernel_beside_this_ones(tmp_path):
+    """``benchmarks.narrow_ab`` loads the narrow phase of a tree laid out by ``make_old_tree.sh`` (here this
+    commit's) against this tree's helpers and times both on one pack, in turns."""
+    old = tmp_path / "old"
+    made = subprocess.run(["bash", "benchmarks/make_old_tree.sh", "HEAD", str(old)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+    assert made.returncode == 0, made.stderr[-2000:]
+    rows = tmp_path / "ab.jsonl"
+    out = subprocess.run([sys.executable, "-m", "benchmarks.narrow_ab", "--old", str(old), "--n", "64", "--kind",
+                          "sphere", "--models", "node", "--settle", "200", "--rounds", "1", "--steps", "2", "--out",
+                          str(rows)], cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stderr[-3000:]
+    (row,) = [json.loads(line) for line in rows.read_text().splitlines()]
+    assert row["n"] == 64 and row["model"] == "node" and row["pairs"] > 0 and row["contacts"] > 0
+    assert row["old_ms"] > 0 and row["new_ms"] > 0 and row["new_over_old"] > 0
+    assert row["old_kernels"] == str((old / "sdfdem" / "kernels" / "narrow_phase.py").resolve())
+    assert row["new_kernels"] != row["old_kernels"]
