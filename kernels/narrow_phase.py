@@ -35,7 +35,7 @@ from .contact_model import (
     split_cell_reach,
 )
 from .pipeline import NODE_CLUSTER, module_options
-from .sdf import SdfSample, normal_sample_rate, sdf_sample, sdf_sample_texture, sdf_sample_volume
+from .sdf import SdfSample, normal_sample, sdf_sample, sdf_sample_texture, sdf_sample_volume
 
 wp.set_module_options({"enable_backward": False})
 
@@ -391,23 +391,19 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                                 cell_c = sub_cell_c
                                 weight_c = area_weight / wp.static(float(split_cells))
                         pc = PatchCell()
-                        tilt_grad = wp.vec3(0.0)  # rate of n_A . n_B with the point's place [1/m], world axes
+                        tilt_grad = wp.vec3(0.0)  # rate of n_A . n_B with the point's place [1/m], A's axes
                         if wp.static(patch):  # its cell, tilted against A's smooth normal there
-                            smooth = normal_sample_rate(sdf_smooth_normal, sdf_offset, sdf_dims, sdf_origin, sdf_dx,
-                                                        p_c, 0)
+                            smooth = normal_sample(sdf_smooth_normal, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_c)
                             normal_a = normal_c
                             if wp.length_sq(smooth.normal) > 0.0:
                                 normal_a = smooth.normal
-                            pc = patch_cell(depth_c, patch_share(normal_a, normal_bc) * weight_c, normal_a,
-                                            normal_bc, cell_c)
-                            if pc.reach <= 0.0:
-                                continue  # (most cells that pass the culls above: the normal's rate is not needed)
-                            if wp.length_sq(smooth.normal) > 0.0:
-                                smooth = normal_sample_rate(sdf_smooth_normal, sdf_offset, sdf_dims, sdf_origin,
-                                                            sdf_dx, p_c, 1)
                                 tilt_grad = wp.transpose(smooth.jacobian) * normal_bc
                                 if wp.static(scaled):
                                     tilt_grad = tilt_grad / s_a
+                            pc = patch_cell(depth_c, patch_share(normal_a, normal_bc) * weight_c, normal_a,
+                                            normal_bc, cell_c)
+                            if pc.reach <= 0.0:
+                                continue
                             depth_max = wp.max(depth_max, pc.reach)
                         else:
                             depth_max = wp.max(depth_max, depth_c)

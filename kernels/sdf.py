@@ -257,11 +257,11 @@ class NormalSample:
 
 
 @wp.func
-def normal_sample_rate(normals: wp.array(dtype=wp.vec3), offset: int, dims: wp.vec3i, origin: wp.vec3, dx: float,
-                       p: wp.vec3, rate: int) -> NormalSample:
+def normal_sample(normals: wp.array(dtype=wp.vec3), offset: int, dims: wp.vec3i, origin: wp.vec3, dx: float,
+                  p: wp.vec3) -> NormalSample:
     """A shape's smooth-normal grid (:func:`smooth_normal_kernel`, the SDF grid's layout) at body-frame point
-    ``p``: the trilinear interpolant normalised, and (``rate`` 1) its rate with ``p``. Continuous in ``p``, so
-    the patch model's cells tilted against it keep the overlap energy a continuous function of the poses."""
+    ``p``: the trilinear interpolant normalised, and its rate with ``p``. Continuous in ``p``, so the patch
+    model's cells tilted against it keep the overlap energy a continuous function of the poses."""
     out = NormalSample()
     st = grid_stencil(offset, dims, origin, dx, p)
     if st.inside == 0:
@@ -290,27 +290,18 @@ def normal_sample_rate(normals: wp.array(dtype=wp.vec3), offset: int, dims: wp.v
     length = wp.length(raw)
     if length == 0.0:
         return out
-    n = raw / length
-    out.normal = n
-    if rate == 0:  # the normal alone (a cull before its rate is needed)
-        return out
     d_x = ((1.0 - z) * ((1.0 - y) * (n100 - n000) + y * (n110 - n010))
            + z * ((1.0 - y) * (n101 - n001) + y * (n111 - n011))) / dx
     d_y = ((1.0 - z) * (c10 - c00) + z * (c11 - c01)) / dx
     d_z = (c1 - c0) / dx
+    n = raw / length
     # d(N / |N|) = (I - n n^T) dN / |N|
     j_x = (d_x - wp.dot(n, d_x) * n) / length
     j_y = (d_y - wp.dot(n, d_y) * n) / length
     j_z = (d_z - wp.dot(n, d_z) * n) / length
+    out.normal = n
     out.jacobian = wp.matrix_from_cols(j_x, j_y, j_z)
     return out
-
-
-@wp.func
-def normal_sample(normals: wp.array(dtype=wp.vec3), offset: int, dims: wp.vec3i, origin: wp.vec3, dx: float,
-                  p: wp.vec3) -> NormalSample:
-    """:func:`normal_sample_rate` with the rate."""
-    return normal_sample_rate(normals, offset, dims, origin, dx, p, 1)
 
 
 @wp.func
