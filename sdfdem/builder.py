@@ -21,7 +21,7 @@ from .model import Contacts, Control, Model, State
 from .motion import STILL, WallMotion
 from .restitution import EXPONENTS, damping_ratios
 from .sdf_samplers import make_texture, make_volume
-from .shapes import Shape, node_cell_reach, node_clusters, sub_cells
+from .shapes import FACE_NODE_GAP_LIMIT, Shape, SparseNodesWarning, node_cell_reach, node_clusters, sub_cells
 from .transforms import quat_to_matrix
 
 #: Default regularisation speed of Coulomb friction (eq. 17) [m/s]; the paper does not state its value.
@@ -543,6 +543,7 @@ class SceneBuilder:
         if time_step_check not in ("warn", "error", "off"):
             raise InputError(f"time_step_check must be one of 'warn', 'error', 'off', got {time_step_check!r}")
         self._check_start(n)
+        self._check_face_nodes()
         feats = self._resolve_features(features)
         if pair_capacity is not None:
             raise InputError("pair_capacity was removed: the pair list keeps a fixed number of slots per particle; "
@@ -735,6 +736,27 @@ class SceneBuilder:
                 reach = float(np.max(np.linalg.norm(pos - w.pivot, axis=1))) + float(radius.max())
                 speed += w.motion.max_surface_speed(reach)
         return max(speed, 1e-3)
+
+    def _check_face_nodes(self) -> None:
+        """Warn when two or more particles have shapes with a flat face that holds no node inside it
+        (:meth:`Shape.flat_face_node_gap` above 1): two such faces pressed together can pass through each
+        other, as two 8-node boxes do."""
+        counts = np.bincount(np.asarray(self._p_shape, dtype=int), minlength=len(self.shapes))
+        sparse = [(self.shapes[k].flat_face_node_gap(), int(k)) for k in np.flatnonzero(counts)]
+        sparse = [(g, k) for g, k in sparse if g > FACE_NODE_GAP_LIMIT]
+        if sum(int(counts[k]) for _, k in sparse) < 2:
+            return
+        gap, k = max(sparse)
+        shape = self.shapes[k]
+        warnings.warn(
+            f"shape {shape.name!r} ({int(counts[k])} particles, {shape.node_count} nodes): one of its flat faces holds "
+            f"no node within its inscribed disc (the nearest node is {gap:.2f} times as far from the face's centroid "
+            "as the face's edge), so two such faces pressed together can pass through each other; give the faces "
+            "nodes: Shape.box(..., subdivisions=2) (the default), Shape.from_trimesh(mesh, subdivisions=1) or "
+            "Shape.from_file(path, subdivisions=1)",
+            SparseNodesWarning,
+            stacklevel=3,
+        )
 
     def _check_start(self, n: int) -> None:
         """Refuse particles that start outside a plane wall or inside a box wall."""

@@ -33,8 +33,18 @@ SDF_MARGIN_CELLS = 2
 LENGTH_RANGE = (1e-6, 1e4)
 #: Most subdivisions of the icosphere-based shapes: level 8 has 655,362 vertices (nodes).
 MAX_SUBDIVISIONS = 8
+#: Most triangles a shape's mesh may have after its subdivisions (an icosphere of level 8).
+MAX_FACES = 20 * 4**MAX_SUBDIVISIONS
+#: Largest :meth:`Shape.flat_face_node_gap` a shape may have before the builder warns that two of its
+#: faces can pass through each other (the paper's icosahedron, a face's edge midpoints on its inscribed
+#: circle, has 1).
+FACE_NODE_GAP_LIMIT = 1.01
 #: Fewest SDF cells across the thinnest part of a shape (twice its deepest inner distance).
 MIN_CELLS_ACROSS_THINNEST = 4
+
+
+class SparseNodesWarning(UserWarning):
+    """A shape's flat face holds no node inside it, so two such faces can pass through each other."""
 
 
 @dataclass(frozen=True)
@@ -105,6 +115,7 @@ class Shape:
         repair: bool = False,
         dx: float | None = None,
         cells_across: int = DEFAULT_CELLS_ACROSS,
+        subdivisions: int = 0,
     ) -> Shape:
         """Make a shape from a trimesh mesh (copied; the input is not modified).
 
@@ -115,11 +126,20 @@ class Shape:
                 make winding consistent and outward, fill small holes) instead of refusing.
             dx: SDF grid spacing [m]; default ``longest bounding-box side / cells_across``.
             cells_across: SDF resolution used when ``dx`` is not given.
+            subdivisions: midpoint subdivisions of the mesh before anything else (each triangle into four;
+                flat faces stay flat, the solid is unchanged): more nodes on the faces of a coarse mesh, whose
+                vertices alone may leave a flat face without a node inside it (:meth:`flat_face_node_gap`).
         """
         if not isinstance(mesh, trimesh.Trimesh):
             raise MeshError(f"shape {name!r}: from_trimesh takes a trimesh.Trimesh, got {type(mesh).__name__}; "
                             "load a file with Shape.from_file(path)")
         mesh = _checked_mesh(mesh.copy(), name, repair)
+        levels = _subdivisions(subdivisions)
+        if len(mesh.faces) * 4**levels > MAX_FACES:
+            raise InputError(f"shape {name!r}: {levels} subdivisions of its {len(mesh.faces)} triangles make "
+                             f"{len(mesh.faces) * 4**levels:,} triangles, more than {MAX_FACES:,}; use fewer")
+        for _ in range(levels):
+            mesh = mesh.subdivide()
         center = np.asarray(mesh.center_mass, dtype=np.float64)
         rotation = _principal_axes(np.asarray(mesh.moment_inertia, dtype=np.float64))
         vertices = (np.asarray(mesh.vertices, dtype=np.float64) - center) @ rotation
@@ -162,7 +182,7 @@ class Shape:
             path: the mesh file.
             name: label; defaults to the file's stem.
             scale: factor applied to the file's coordinates to get metres (e.g. 0.001 for mm).
-            **kwargs: passed to :meth:`from_trimesh` (``repair``, ``dx``, ``cells_across``).
+            **kwargs: passed to :meth:`from_trimesh` (``repair``, ``dx``, ``cells_across``, ``subdivisions``).
         """
         path = os.fspath(path)
         if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not np.isfinite(scale) or scale <= 0:
@@ -216,12 +236,15 @@ class Shape:
         return cls.from_trimesh(mesh, name=kwargs.pop("name", "ellipsoid"), **kwargs)
 
     @classmethod
-    def box(cls, lx: float, ly: float, lz: float, **kwargs) -> Shape:
-        """Rectangular box with side lengths lx, ly, lz (12 triangles)."""
+    def box(cls, lx: float, ly: float, lz: float, subdivisions: int = 2, **kwargs) -> Shape:
+        """Rectangular box with side lengths lx, ly, lz: 12 triangles, each edge cut into
+        2^``subdivisions`` segments (level 2: 5 x 5 nodes on each face, 98 in all). Level 0 keeps only the
+        8 corners, which cannot carry a face pressed on another box's face (the corners of each lie on or
+        outside the other's face; :meth:`flat_face_node_gap`)."""
         for label, value in (("lx", lx), ("ly", ly), ("lz", lz)):
             _positive(f"box side {label}", value)
         mesh = trimesh.creation.box(extents=(float(lx), float(ly), float(lz)))
-        return cls.from_trimesh(mesh, name=kwargs.pop("name", "box"), **kwargs)
+        return cls.from_trimesh(mesh, name=kwargs.pop("name", "box"), subdivisions=subdivisions, **kwargs)
 
     # ------------------------------------------------------------------ derived data
     @property
@@ -348,6 +371,60 @@ class Shape:
                                                       grid.values.shape, device)
         return self._smooth_normals
 
+    def _flat_faces(self) -> np.ndarray:
+        """Per triangle: True when none of its corners lies on a curved part of the surface, shape (F,)."""
+        curved = self._vertex_surface()[2][:, 1] > 0.0
+        return ~np.any(curved[np.asarray(self.faces)], axis=1)
+
+    def flat_face_node_gap(self, bend_deg: float = 90.0) -> float:
+        """How far the shape's worst flat face is from holding a node inside it: over its flat faces
+        (trimesh's facets of coplanar triangles, and single flat triangles) whose neighbours all turn away
+        by at least ``bend_deg`` across its edge, the largest ratio of the distance from the face's centroid
+        to its nearest node over the distance from the centroid to the face's edge; 0 without such faces.
+
+        Above 1 no node lies within the face's inscribed disc, so the same face of another particle pressed
+        on it and turned about the normal may find none of this face's nodes inside it, nor its own nodes
+        inside this face. Where the faces around turn by 90 deg or more (a box, a prism, a tetrahedron) the
+        body does not widen below the face, no node ever enters, and the two pass through each other (an
+        8-node 2 x 2 x 1 slab: sqrt(5)); where they turn less (a coarse icosphere) the corners enter the
+        neighbouring faces after a bounded overlap. The vertex nodes only; 0 for other nodes."""
+        if not self._nodes_are_vertices():
+            return 0.0
+        mesh = self.trimesh
+        flat = self._flat_faces()
+        v = np.asarray(self.vertices)
+        facets = mesh.facets
+        group = np.arange(len(self.faces)) + len(facets)  # a lone triangle is its own face
+        for g, facet in enumerate(facets):
+            group[facet] = g
+        bend = np.full(len(facets) + len(self.faces), np.pi)  # least turn across each face's edge [rad]
+        pairs, angles = mesh.face_adjacency, mesh.face_adjacency_angles
+        across = group[pairs[:, 0]] != group[pairs[:, 1]]
+        for side in (0, 1):
+            np.minimum.at(bend, group[pairs[across, side]], angles[across])
+        steep = bend >= np.radians(bend_deg) - 1e-9
+        worst = 0.0
+        for g, (facet, boundary) in enumerate(zip(facets, mesh.facets_boundary)):
+            if not (steep[g] and np.all(flat[facet])):
+                continue
+            areas = mesh.area_faces[facet]
+            centroid = (mesh.triangles_center[facet] * areas[:, None]).sum(0) / areas.sum()
+            a, b = v[boundary[:, 0]], v[boundary[:, 1]]
+            t = np.clip(((centroid - a) * (b - a)).sum(1) / ((b - a) ** 2).sum(1), 0.0, 1.0)
+            edge = float(np.min(np.linalg.norm(a + t[:, None] * (b - a) - centroid, axis=1)))
+            node = float(np.min(np.linalg.norm(v[np.unique(self.faces[facet])] - centroid, axis=1)))
+            worst = max(worst, node / max(edge, 1e-300))
+        single = np.flatnonzero(flat & (group >= len(facets)) & steep[group])
+        if len(single):  # a lone flat triangle: its nodes are its corners
+            tri = v[self.faces[single]]  # (S, 3, 3)
+            centroid = tri.mean(axis=1)
+            corner = np.min(np.linalg.norm(tri - centroid[:, None, :], axis=2), axis=1)
+            twice_area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+            # the centroid lies a third of each height from each edge: 2 area / (3 edge length)
+            edge = twice_area[:, None] / (3.0 * np.linalg.norm(tri - np.roll(tri, -1, axis=1), axis=2))
+            worst = max(worst, float(np.max(corner / np.min(edge, axis=1).clip(1e-300))))
+        return worst
+
     @property
     def largest_flat_area(self) -> float:
         """Area [m^2] of the shape's largest flat face: coplanar adjacent triangles together (trimesh's
@@ -355,8 +432,7 @@ class Shape:
         triangles with no corner on a curved part of the surface (whose cells the patch model integrates on
         the surface's paraboloid, not as flat faces; 0 for a sphere's mesh)."""
         mesh = self.trimesh
-        curved = self._vertex_surface()[2][:, 1] > 0.0
-        flat_face = ~np.any(curved[np.asarray(self.faces)], axis=1)
+        flat_face = self._flat_faces()
         if not np.any(flat_face):
             return 0.0
         area = np.where(flat_face, mesh.area_faces, 0.0)

@@ -12,7 +12,8 @@ BUILTINS = [
     ("icosphere2", lambda: Shape.icosphere(0.0364, subdivisions=2), 162, 320),
     ("paper_icosahedron", lambda: Shape.paper_icosahedron(0.0596), 42, 80),
     ("ellipsoid", lambda: Shape.ellipsoid(0.0043, 0.0035, 0.0028), 162, 320),
-    ("box", lambda: Shape.box(0.03, 0.02, 0.01), 8, 12),
+    ("box", lambda: Shape.box(0.03, 0.02, 0.01), 98, 192),  # each edge cut in four: 5 x 5 nodes a face
+    ("box_corners", lambda: Shape.box(0.03, 0.02, 0.01, subdivisions=0), 8, 12),
 ]
 
 
