@@ -272,6 +272,10 @@ class PatchCell:
     """Rate of its T_k with the cosine ``n_a . n_b`` between the two normals [m^5] (its share and its tilt)."""
     dot_q: float
     """... and of its Q_k [m^4]."""
+    tilt_t: float
+    """Rate of its T_k with the scale of its tilt (``NormalSample.tilt_scale``) [m^5]."""
+    tilt_q: float
+    """... and of its Q_k [m^4]."""
     area: float
     """The part of its area inside the other body [m^2] (the dashpot's spread weight)."""
     reach: float
@@ -304,14 +308,16 @@ def _cell_mean(d: float, c: float, p: float) -> wp.vec2:
 
 
 @wp.func
-def patch_cell(depth: float, area: float, normal_a: wp.vec3, normal_b: wp.vec3, cell: wp.vec2) -> PatchCell:
+def patch_cell(depth: float, area: float, normal_a: wp.vec3, normal_b: wp.vec3, cell: wp.vec2,
+               tilt_scale: float) -> PatchCell:
     """A contact point's cell as the patch model integrates it: the point's cell of area ``area`` [m^2] (its
     share counted) is a square of side ``cell[0]`` [m] on the tangent plane at the node (``normal_b`` the
     node's normal), lowered by ``cell[1]`` [m], the mean height of the tangent plane over the curved surface
     (kappa a / 12), and tilted against the other surface (``normal_a``) by the angle between them, so its
     depth runs linearly across it, ``depth - cell[1] + t x`` for x in [-w/2, w/2], t the tilt's tangent
-    (capped at :data:`PATCH_TILT_MAX`). A cell on a crease or a corner (width 0), or more than 60 deg off the
-    other surface, is its node's point. A curved body's cells then enter and leave the contact as their
+    (capped at :data:`PATCH_TILT_MAX`), times ``tilt_scale`` (``NormalSample.tilt_scale``: 0 across the other's
+    creases). A cell on a crease or a corner (width 0), or more than 60 deg off the other surface, is its
+    node's point. A curved body's cells then enter and leave the contact as their
     corners cross the other surface, where its points switched at the nodes. The tilt turns with the bodies:
     ``turn_t``, ``turn_q`` are the moments' rates with a turn of the node's body (a turn of the other body's
     surface gives their negatives), whose couple keeps the force the gradient of the overlap energy."""
@@ -328,7 +334,7 @@ def patch_cell(depth: float, area: float, normal_a: wp.vec3, normal_b: wp.vec3, 
     if cos < 0.5:  # more than 60 deg off the other surface: beside the contact, its node's point
         half = 0.0
         d = depth
-    c = half * tilt
+    c = half * tilt * tilt_scale
     if area <= 0.0:  # none of its cell on the contact (its surface across the other's): no contact
         return out
     out.reach = d + c
@@ -346,9 +352,11 @@ def patch_cell(depth: float, area: float, normal_a: wp.vec3, normal_b: wp.vec3, 
     # c = w t / 2 (t = sin / cos, cos = |dot|) by dc / d dot = -sign(dot) w / (2 sin cos^2), unless capped
     dc = float(0.0)
     if not capped and sin > 1.0e-7:
-        dc = -half * wp.sign(dot) / (sin * cos * cos)
+        dc = -half * tilt_scale * wp.sign(dot) / (sin * cos * cos)
     out.dot_t = area * (2.0 / dot * m3[0] + m3[1] * dc) / 3.0
     out.dot_q = 0.5 * area * (2.0 / dot * m2[0] + m2[1] * dc)
+    out.tilt_t = area * m3[1] * half * tilt / 3.0  # c = scale (w / 2) t
+    out.tilt_q = 0.5 * area * m2[1] * half * tilt
     # a turn of B by a small angle about n_B x n_A (|n_B x n_A| = sin) raises dot by sin times the angle
     out.turn_t = out.dot_t * axis
     out.turn_q = out.dot_q * axis

@@ -392,16 +392,21 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                                 weight_c = area_weight / wp.static(float(split_cells))
                         pc = PatchCell()
                         tilt_grad = wp.vec3(0.0)  # rate of n_A . n_B with the point's place [1/m], A's axes
+                        scale_grad = wp.vec3(0.0)  # rate of the tilt's scale with it [1/m]
                         if wp.static(patch):  # its cell, tilted against A's smooth normal there
                             smooth = normal_sample(sdf_smooth_normal, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_c)
                             normal_a = normal_c
+                            tilt_scale = float(1.0)
                             if wp.length_sq(smooth.normal) > 0.0:
                                 normal_a = smooth.normal
                                 tilt_grad = wp.transpose(smooth.jacobian) * normal_bc
+                                tilt_scale = smooth.tilt_scale  # none across A's creases
+                                scale_grad = smooth.tilt_scale_gradient
                                 if wp.static(scaled):
                                     tilt_grad = tilt_grad / s_a
+                                    scale_grad = scale_grad / s_a
                             pc = patch_cell(depth_c, patch_share(normal_a, normal_bc) * weight_c, normal_a,
-                                            normal_bc, cell_c)
+                                            normal_bc, cell_c, tilt_scale)
                             if pc.reach <= 0.0:
                                 continue
                             depth_max = wp.max(depth_max, pc.reach)
@@ -429,8 +434,10 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                         if wp.static(patch):
                             # the rates of the overlap's two moments: with the depth along A's normal, and with
                             # the cosine between the normals as the point moves in A's field (its tilt and share)
-                            force_b = (elastic_scale * pc.rates[0]) * normal_c - pc.dot_t * tilt_grad
-                            unit_b = (elastic_scale * pc.rates[1]) * normal_c - pc.dot_q * tilt_grad
+                            force_b = (elastic_scale * pc.rates[0]) * normal_c - pc.dot_t * tilt_grad \
+                                - pc.tilt_t * scale_grad
+                            unit_b = (elastic_scale * pc.rates[1]) * normal_c - pc.dot_q * tilt_grad \
+                                - pc.tilt_q * scale_grad
                             u_sum = u_sum + unit_b
                             if wp.static(rotation):
                                 # ... and as the bodies turn the normals (the couple of the tilt and the share):

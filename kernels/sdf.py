@@ -48,6 +48,7 @@ def smooth_normal_kernel(
     # Model:
     mesh_id: wp.uint64,
     corner_normals: wp.array(dtype=wp.vec3),
+    corner_faceted: wp.array(dtype=float),
     origin: wp.vec3,
     dx: float,
     nx: int,
@@ -55,10 +56,12 @@ def smooth_normal_kernel(
     max_dist: float,
     # Out:
     normal_out: wp.array(dtype=wp.vec3),
+    faceted_out: wp.array(dtype=float),
 ):
     """One thread per grid node: the smooth surface's unit normal at the node's closest surface point, the
     normals of the closest face's corners (``corner_normals`` (3 F,): face f's corner k at 3 f + k)
-    interpolated over it with the point's barycentric coordinates (0 beyond ``max_dist``)."""
+    interpolated over it with the point's barycentric coordinates (0 beyond ``max_dist``), and the same
+    interpolant of ``corner_faceted`` (1 at a corner on a flat part, a crease or a corner, 0 on a curved part)."""
     tid = wp.tid()
     ix = tid % nx
     iy = (tid // nx) % ny
@@ -66,12 +69,14 @@ def smooth_normal_kernel(
     p = origin + dx * wp.vec3(float(ix), float(iy), float(iz))
     query = wp.mesh_query_point_no_sign(mesh_id, p, max_dist)
     normal_out[tid] = wp.vec3(0.0)
+    faceted_out[tid] = 0.0
     if query.result:
         f = 3 * query.face  # as mesh_eval_position: u, v, 1 - u - v on the face's corners 0, 1, 2
-        n = (query.u * corner_normals[f] + query.v * corner_normals[f + 1]
-             + (1.0 - query.u - query.v) * corner_normals[f + 2])
+        w = 1.0 - query.u - query.v
+        n = query.u * corner_normals[f] + query.v * corner_normals[f + 1] + w * corner_normals[f + 2]
         if wp.length_sq(n) > 0.0:
             normal_out[tid] = wp.normalize(n)
+        faceted_out[tid] = query.u * corner_faceted[f] + query.v * corner_faceted[f + 1] + w * corner_faceted[f + 2]
 
 
 @wp.kernel
@@ -246,6 +251,27 @@ def _grid_coordinates_inside(dims: wp.vec3i, u: wp.vec3) -> int:
     return 1
 
 
+#: Blend of a smooth-normal grid's eight normals around a point (:func:`normal_sample`, on faceted parts)
+#: below which a cell is not tilted against it, and above which it is fully (a smoothstep between): the
+#: normals then straddle a crease, where the surface is no tilted plane and a cell tilted against their blend
+#: would reach across the edge into empty space (a face over another box's edge felt it half a cell away).
+CREASE_BLEND_LOW = wp.constant(0.95)
+CREASE_BLEND_HIGH = wp.constant(0.99)
+
+
+@wp.func
+def crease_tilt_scale(blend: float) -> wp.vec2:
+    """(scale, d scale / d blend): how much of a cell's tilt against a faceted surface to follow, from the
+    blend of its smooth-normal grid there: 1 on flat parts (blend >= 0.99), 0 across a crease (<= 0.95), a
+    smoothstep between so the overlap energy stays continuous."""
+    t = (blend - CREASE_BLEND_LOW) / (CREASE_BLEND_HIGH - CREASE_BLEND_LOW)
+    if t >= 1.0:
+        return wp.vec2(1.0, 0.0)
+    if t <= 0.0:
+        return wp.vec2(0.0, 0.0)
+    return wp.vec2(t * t * (3.0 - 2.0 * t), 6.0 * t * (1.0 - t) / (CREASE_BLEND_HIGH - CREASE_BLEND_LOW))
+
+
 @wp.struct
 class NormalSample:
     """A shape's smooth surface normal near a body-frame point (:func:`normal_sample`)."""
@@ -254,6 +280,11 @@ class NormalSample:
     """Unit normal, body frame (0 outside the grid or where the grid holds none)."""
     jacobian: wp.mat33
     """Its rate with the point [1/m], body frame: column j along axis j (``n^T J = 0``)."""
+    tilt_scale: float
+    """How much of a cell's tilt against this normal to follow (:func:`crease_tilt_scale` of the blend where
+    the grid's normals are faceted, 1 on curved parts; 0 outside the grid)."""
+    tilt_scale_gradient: wp.vec3
+    """Its rate with the point [1/m], body frame."""
 
 
 @wp.func
@@ -301,6 +332,36 @@ def normal_sample(normals: wp.array(dtype=wp.vec3), offset: int, dims: wp.vec3i,
     j_z = (d_z - wp.dot(n, d_z) * n) / length
     out.normal = n
     out.jacobian = wp.matrix_from_cols(j_x, j_y, j_z)
+    # the grid stores each normal at length 1 + its faceted share (Model.sdf_smooth_normal): the lengths'
+    # interpolant is 1 + the faceted share here, and |N| over it the blend (1 where the eight normals agree)
+    l000 = wp.length(n000)
+    l100 = wp.length(n100)
+    l010 = wp.length(n010)
+    l110 = wp.length(n110)
+    l001 = wp.length(n001)
+    l101 = wp.length(n101)
+    l011 = wp.length(n011)
+    l111 = wp.length(n111)
+    a00 = (1.0 - x) * l000 + x * l100
+    a10 = (1.0 - x) * l010 + x * l110
+    a01 = (1.0 - x) * l001 + x * l101
+    a11 = (1.0 - x) * l011 + x * l111
+    a0 = (1.0 - y) * a00 + y * a10
+    a1 = (1.0 - y) * a01 + y * a11
+    mass = (1.0 - z) * a0 + z * a1
+    mass_grad = wp.vec3(((1.0 - z) * ((1.0 - y) * (l100 - l000) + y * (l110 - l010))
+                         + z * ((1.0 - y) * (l101 - l001) + y * (l111 - l011))) / dx,
+                        ((1.0 - z) * (a10 - a00) + z * (a11 - a01)) / dx, (a1 - a0) / dx)
+    faceted = wp.clamp(mass - 1.0, 0.0, 1.0)
+    blend = length / mass
+    # d blend = (n . dN) / mass - blend dmass / mass
+    blend_grad = (wp.vec3(wp.dot(n, d_x), wp.dot(n, d_y), wp.dot(n, d_z)) - blend * mass_grad) / mass
+    ramp = crease_tilt_scale(blend)
+    # scale = 1 - faceted (1 - ramp(blend))
+    out.tilt_scale = 1.0 - faceted * (1.0 - ramp[0])
+    out.tilt_scale_gradient = faceted * ramp[1] * blend_grad
+    if mass > 1.0 and mass < 2.0:
+        out.tilt_scale_gradient = out.tilt_scale_gradient - (1.0 - ramp[0]) * mass_grad
     return out
 
 

@@ -342,7 +342,7 @@ def make_add_point(features):
         weight = share * area_weight  # the share of the point's cell on the contact (patch model)
         pc = PatchCell()
         if wp.static(patch):  # the point's cell (normal_b: the point's own surface normal)
-            pc = patch_cell(depth, weight, n, normal_b, cell)
+            pc = patch_cell(depth, weight, n, normal_b, cell, 1.0)  # a plane or a box face: no crease
             if pc.reach <= 0.0:
                 return acc
         out = WallSums()  # a copy, field by field, with this point added

@@ -811,8 +811,11 @@ class SceneBuilder:
                 smooth_parts.append(np.asarray(shape.smooth_offset(dev), dtype=np.float32).ravel(order="F")
                                     if grid is not None else np.zeros(0, dtype=np.float32))
                 smooth_reach.append(float(np.max(shape.smooth_offset(dev))) if grid is not None else 0.0)
+                # each normal at length 1 + its faceted share (Model.sdf_smooth_normal)
                 smooth_normal_parts.append(
-                    np.asarray(shape.smooth_normals(dev), dtype=np.float32).reshape(-1, 3, order="F")
+                    (np.asarray(shape.smooth_normals(dev), dtype=np.float32)
+                     * (1.0 + np.asarray(shape.smooth_faceted_share(dev), dtype=np.float32))[..., None]
+                     ).reshape(-1, 3, order="F")
                     if grid is not None else np.zeros((0, 3), dtype=np.float32))
             if grid is not None and sampler == "volume":
                 vol = make_volume(grid.values, grid.origin, shape.dx, dev)

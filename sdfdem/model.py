@@ -48,7 +48,8 @@ class Model:
     ``sdf_smooth_offset`` (the patch model's pairs and mesh walls read it) [m], float32, same shape; else (1,)."""
     sdf_smooth_normal: wp.array
     """Under the patch model: each shape's smooth surface normal (``Shape.smooth_normals``), body frame, on the
-    same grids, vec3, shape (sum of grid sizes,); else (1,)."""
+    same grids, at length 1 + the faceted share of the surface behind it (``Shape.smooth_faceted_share``: 1 on
+    a box, 0 on a sphere), vec3, shape (sum of grid sizes,); else (1,)."""
     shape_sdf_offset: wp.array
     """Start of each shape's grid in ``sdf_values``, int32, shape (S,)."""
     shape_sdf_dims: wp.array

@@ -360,14 +360,26 @@ class Shape:
         flat part, a crease or a corner takes the face's own normal, so a cube's faces keep theirs). The patch
         model tilts a pair's cells against it: a continuous field, where the SDF's gradient turns across the
         facets."""
+        return self._smooth_normal_grids(device)[0]
+
+    def smooth_faceted_share(self, device=None) -> np.ndarray:
+        """How much of the surface behind :meth:`smooth_normals` is faceted, on the same grid, float32, shape
+        (nx, ny, nz): at a node's closest surface point, its face's corners interpolated as for the normal, 1 at
+        a corner on a flat part, a crease or a corner, 0 on a curved part. Where it is faceted the patch model
+        lets go of a cell's tilt across a crease (``kernels.sdf.normal_sample``)."""
+        return self._smooth_normal_grids(device)[1]
+
+    def _smooth_normal_grids(self, device) -> tuple[np.ndarray, np.ndarray]:
         if self._smooth_normals is None:
             grid = self.sdf(device)
             v = np.asarray(self.vertices, dtype=np.float64)
             faces = np.asarray(self.faces, dtype=np.int64)
             _, normals, cells = self._vertex_surface()
             face_normal = np.asarray(self.trimesh.face_normals, dtype=np.float64)
-            corners = np.where((cells[:, 1] > 0.0)[faces][..., None], normals[faces], face_normal[:, None, :])
-            self._smooth_normals = _build_normal_grid(v, faces, corners.reshape(-1, 3), grid.origin, grid.dx,
+            curved = (cells[:, 1] > 0.0)[faces]  # (F, 3)
+            corners = np.where(curved[..., None], normals[faces], face_normal[:, None, :])
+            self._smooth_normals = _build_normal_grid(v, faces, corners.reshape(-1, 3),
+                                                      (~curved).astype(np.float32).ravel(), grid.origin, grid.dx,
                                                       grid.values.shape, device)
         return self._smooth_normals
 
@@ -612,9 +624,10 @@ def _build_offset_grid(vertices, faces, kappa, origin, dx, dims, device) -> np.n
     return out.numpy().reshape(nz, ny, nx).transpose(2, 1, 0).copy()
 
 
-def _build_normal_grid(vertices, faces, corner_normals, origin, dx, dims, device) -> np.ndarray:
-    """:meth:`Shape.smooth_normals` on the grid, (nx, ny, nz, 3) float32 (``corner_normals`` (3 F, 3): face f's
-    corner k at row 3 f + k)."""
+def _build_normal_grid(vertices, faces, corner_normals, corner_faceted, origin, dx, dims, device):
+    """:meth:`Shape.smooth_normals` and :meth:`Shape.smooth_faceted_share` on the grid, (nx, ny, nz, 3) and
+    (nx, ny, nz) float32 (``corner_normals`` (3 F, 3), ``corner_faceted`` (3 F,): face f's corner k at row
+    3 f + k)."""
     import warp as wp
 
     from .devices import resolve_device
@@ -625,12 +638,15 @@ def _build_normal_grid(vertices, faces, corner_normals, origin, dx, dims, device
     mesh = wp.Mesh(points=wp.array(np.asarray(vertices, dtype=np.float32), dtype=wp.vec3, device=dev),
                    indices=wp.array(np.asarray(faces, dtype=np.int32).ravel(), dtype=wp.int32, device=dev))
     out = wp.empty(nx * ny * nz, dtype=wp.vec3, device=dev)
+    faceted = wp.empty(nx * ny * nz, dtype=float, device=dev)
     wp.launch(smooth_normal_kernel, dim=nx * ny * nz,
               inputs=[mesh.id, wp.array(np.asarray(corner_normals, dtype=np.float32), dtype=wp.vec3, device=dev),
+                      wp.array(np.asarray(corner_faceted, dtype=np.float32), dtype=float, device=dev),
                       wp.vec3(*np.asarray(origin, dtype=np.float32)), float(dx), nx, ny,
                       float(4.0 * np.linalg.norm(np.asarray(dims) * dx))],
-              outputs=[out], device=dev)
-    return out.numpy().reshape(nz, ny, nx, 3).transpose(2, 1, 0, 3).copy()
+              outputs=[out, faceted], device=dev)
+    return (out.numpy().reshape(nz, ny, nx, 3).transpose(2, 1, 0, 3).copy(),
+            faceted.numpy().reshape(nz, ny, nx).transpose(2, 1, 0).copy())
 
 
 def _build_sdf_grid(vertices, faces, origin, dx, dims, device, name="mesh") -> np.ndarray:

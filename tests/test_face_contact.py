@@ -48,10 +48,13 @@ def test_face_node_gap_of_the_built_in_shapes():
 
 @pytest.mark.parametrize("model", ["node", "patch"])
 @pytest.mark.parametrize("twist", [0.0, 45.0])
-def test_stacked_boxes_rest_face_on_face(model, twist):
-    """The default box (5 x 5 nodes a face) stays on the other at any twist: the upper one rests one height
-    above the lower (within 0.5 % of it: the Hertz overlap), the floor carries both weights, all at rest."""
-    sim, flagged = stack(Shape.box(SIDE, SIDE, HEIGHT, cells_across=32), twist, model)
+@pytest.mark.parametrize("subdivisions", [2, 3])
+def test_stacked_boxes_rest_face_on_face(model, twist, subdivisions):
+    """Boxes with nodes on their faces (5 x 5 and 9 x 9 a face) stay on each other at any twist: the upper one
+    rests one height above the lower (within 0.5 % of it: the Hertz overlap), the floor carries both weights,
+    all at rest. On a coarse SDF (16 cells across) the patch model once rested the upper box 0.2-0.4 mm high on
+    cells tilted across the lower box's edges."""
+    sim, flagged = stack(Shape.box(SIDE, SIDE, HEIGHT, subdivisions=subdivisions, cells_across=16), twist, model)
     assert not flagged
     z = sim.positions()[:, 2]
     assert abs((z[1] - z[0]) - HEIGHT) < 5e-3 * HEIGHT, "the upper box rests on the lower one"
@@ -79,3 +82,82 @@ def test_one_corner_only_box_is_not_flagged():
         warnings.simplefilter("error", SparseNodesWarning)
         sim = b.build("cpu", dt=2e-5)
     assert np.isfinite(sim.positions()).all()
+
+
+@pytest.mark.parametrize("gap", [1e-4, 2e-5, 0.0])
+def test_a_face_over_another_boxs_edge_feels_nothing_before_it_touches(gap):
+    """A box held ``gap`` above another, shifted so that its face hangs over two of the other's edges: no
+    force until the faces touch (under the patch model a cell tilted against the blended normals across the
+    lower box's edges once pushed the upper box up with 2.8 N at 0.1 mm, 70 times its weight, and 3 N
+    sideways). Pressed 5 um into it, the pair pushes straight apart."""
+    shape = Shape.box(SIDE, SIDE, HEIGHT, subdivisions=3, cells_across=16)
+    forces = []
+    for depth in (-gap, 5e-6):
+        b = SceneBuilder(gravity=(0.0, 0.0, 0.0))
+        b.add_particle(shape, MAT, position=(0.0, 0.0, 0.0))
+        b.add_particle(shape, MAT, position=(0.003, 0.002, HEIGHT - depth))
+        sim = b.build("cpu", dt=1e-7, features=Features(contact_model="patch"), time_step_check="off")
+        sim.step(1)
+        forces.append(sim.forces()[1])
+    if gap > 0.0:
+        assert np.all(forces[0] == 0.0), "no force across the gap"
+    else:  # touching: at most the force of a fraction of a micrometre
+        assert np.linalg.norm(forces[0]) < 1e-3 * forces[1][2]
+    # pressed: apart (sideways only the overlap area's rate with the shift, 3e-5 of it)
+    assert forces[1][2] > 0.0 and np.linalg.norm(forces[1][:2]) < 1e-3 * forces[1][2]
+
+
+@pytest.mark.parametrize("twist,x0", [(30.0, 0.016), (45.0, 0.02)])
+def test_an_elastic_impact_across_a_box_edge_keeps_its_energy(twist, x0):
+    """Frictionless and elastic, a box falls obliquely on another's face across its edge (9 x 9 nodes a face,
+    16 SDF cells across: the lower box's edge blends its normals over a grid cell): the patch model lets go of
+    its cells' tilt across the crease through a smooth scale, whose rate enters the force, so the impact keeps
+    the kinetic energy within 1e-4 (measured 1.7e-5; without that rate, +17 %; with cells tilted against the
+    blend, +0.1 % and contact 0.6 mm from the face)."""
+    shape = Shape.box(SIDE, SIDE, HEIGHT, subdivisions=3, cells_across=16)
+    elastic = Material(2000.0, 1e7, 0.2, restitution=1.0, friction=0.0)
+    b = SceneBuilder(gravity=(0.0, 0.0, 0.0))
+    b.add_particle(shape, elastic, position=(0.0, 0.0, 0.0))
+    b.add_particle(shape, elastic, position=(x0, 0.002, HEIGHT + 1e-4), orientation=quat_from_euler_deg(z=twist),
+                   velocity=(-0.02, 0.0, -0.02))
+    sim = b.build("cpu", dt=5e-7, features=Features(contact_model="patch", track_energy=True, track_max_depth=True),
+                  time_step_check="off")
+    e0 = sim.energies()["total"]
+    deepest = 0.0
+    for _ in range(40):
+        sim.step(500)
+        deepest = max(deepest, sim.max_depth())
+    assert sim.contact_count() == 0, "the impact is over"
+    assert 0.0 < deepest < 2e-5, "a contact of micrometres, none across the gap"
+    assert sim.energies()["kinetic"] == pytest.approx(e0, rel=1e-4)
+
+
+def test_curved_parts_keep_their_tilt_and_a_rim_impact_keeps_its_energy():
+    """A 642-node sphere flattened below a plane (a flat face, a creased rim, the rest curved): the grid marks
+    the flat face faceted and the curved part not (the tilt is let go only across faceted creases), and an
+    elastic frictionless impact of one's flat face on the other's rim keeps the kinetic energy within 1e-4
+    (measured 1.7e-5, against 3.3e-4 when the cells tilted against the rim's blended normals)."""
+    import trimesh
+
+    from sdfdem.transforms import rotate
+
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.005)
+    v = mesh.vertices.copy()
+    v[v[:, 2] < -0.002, 2] = -0.002
+    shape = Shape.from_trimesh(trimesh.Trimesh(v, mesh.faces), name="flattened", cells_across=32)
+    share = shape.smooth_faceted_share("cpu")
+    surface = np.abs(shape.sdf("cpu").values) < shape.dx
+    assert share[surface].max() == pytest.approx(1.0) and share[surface].min() == pytest.approx(0.0, abs=1e-6)
+    elastic = Material(2000.0, 1e7, 0.2, restitution=1.0, friction=0.0)
+    lower = quat_from_euler_deg(x=150.0)  # its flat face up, tilted 30 deg: its rim highest
+    top = float(np.max(rotate(lower, shape.vertices)[:, 2]))
+    b = SceneBuilder(gravity=(0.0, 0.0, 0.0))
+    b.add_particle(shape, elastic, position=(0.0, 0.0, 0.0), orientation=lower)
+    b.add_particle(shape, elastic, position=(0.0, 0.0005, top - float(np.min(shape.vertices[:, 2])) + 3e-4),
+                   velocity=(0.0, 0.0, -0.5))
+    sim = b.build("cpu", dt=2e-7, features=Features(contact_model="patch", track_energy=True, track_max_depth=True),
+                  time_step_check="off")
+    e0 = sim.energies()["total"]
+    sim.step(20000)
+    assert sim.contact_count() == 0 and sim.max_depth() > 1e-5, "it hit and came apart"
+    assert sim.energies()["kinetic"] == pytest.approx(e0, rel=1e-4)
