@@ -132,6 +132,7 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
         node_sub_normal: wp.array(dtype=wp.vec3),
         shape_cell_reach: wp.array(dtype=float),
         shape_smooth_reach: wp.array(dtype=float),
+        shape_faceted: wp.array(dtype=int),
         shape_cluster_start: wp.array(dtype=int),
         node_cluster_centre: wp.array(dtype=wp.vec3),
         node_cluster_radius: wp.array(dtype=float),
@@ -394,7 +395,8 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                         tilt_grad = wp.vec3(0.0)  # rate of n_A . n_B with the point's place [1/m], A's axes
                         scale_grad = wp.vec3(0.0)  # rate of the tilt's scale with it [1/m]
                         if wp.static(patch):  # its cell, tilted against A's smooth normal there
-                            smooth = normal_sample(sdf_smooth_normal, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_c)
+                            smooth = normal_sample(sdf_smooth_normal, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_c,
+                                                   shape_faceted[shape_a])
                             normal_a = normal_c
                             tilt_scale = float(1.0)
                             if wp.length_sq(smooth.normal) > 0.0:
@@ -621,7 +623,7 @@ def narrow_phase(model, state, contacts, pipe) -> None:
                 m.shape_sdf_volume, m.shape_sdf_texture, m.shape_node_start, m.shape_node_count,
                 m.shape_inscribed_radius, m.node_position,
                 m.node_area, m.node_normal, m.node_cell, m.node_sub_position, m.node_sub_normal,
-                m.shape_cell_reach, m.shape_smooth_reach,
+                m.shape_cell_reach, m.shape_smooth_reach, m.shape_faceted,
                 m.shape_cluster_start, m.node_cluster_centre, m.node_cluster_radius,
                 m.particle_shape, m.particle_material, m.particle_radius, m.particle_mass,
                 m.particle_scale, len(m.materials), m.material_pair_e_star, m.material_pair_damping,

@@ -289,10 +289,12 @@ class NormalSample:
 
 @wp.func
 def normal_sample(normals: wp.array(dtype=wp.vec3), offset: int, dims: wp.vec3i, origin: wp.vec3, dx: float,
-                  p: wp.vec3) -> NormalSample:
+                  p: wp.vec3, faceted: int) -> NormalSample:
     """A shape's smooth-normal grid (:func:`smooth_normal_kernel`, the SDF grid's layout) at body-frame point
     ``p``: the trilinear interpolant normalised, and its rate with ``p``. Continuous in ``p``, so the patch
-    model's cells tilted against it keep the overlap energy a continuous function of the poses."""
+    model's cells tilted against it keep the overlap energy a continuous function of the poses. With
+    ``faceted`` (the shape has faceted parts, ``Model.shape_faceted``) also the scale of a cell's tilt against
+    it and its rate (1 and 0 without)."""
     out = NormalSample()
     st = grid_stencil(offset, dims, origin, dx, p)
     if st.inside == 0:
@@ -332,6 +334,9 @@ def normal_sample(normals: wp.array(dtype=wp.vec3), offset: int, dims: wp.vec3i,
     j_z = (d_z - wp.dot(n, d_z) * n) / length
     out.normal = n
     out.jacobian = wp.matrix_from_cols(j_x, j_y, j_z)
+    out.tilt_scale = 1.0
+    if faceted == 0:  # a curved shape (Model.shape_faceted): its normals all unit, the tilt kept
+        return out
     # the grid stores each normal at length 1 + its faceted share (Model.sdf_smooth_normal): the lengths'
     # interpolant is 1 + the faceted share here, and |N| over it the blend (1 where the eight normals agree)
     l000 = wp.length(n000)
@@ -352,14 +357,14 @@ def normal_sample(normals: wp.array(dtype=wp.vec3), offset: int, dims: wp.vec3i,
     mass_grad = wp.vec3(((1.0 - z) * ((1.0 - y) * (l100 - l000) + y * (l110 - l010))
                          + z * ((1.0 - y) * (l101 - l001) + y * (l111 - l011))) / dx,
                         ((1.0 - z) * (a10 - a00) + z * (a11 - a01)) / dx, (a1 - a0) / dx)
-    faceted = wp.clamp(mass - 1.0, 0.0, 1.0)
+    share = wp.clamp(mass - 1.0, 0.0, 1.0)  # faceted share here
     blend = length / mass
     # d blend = (n . dN) / mass - blend dmass / mass
     blend_grad = (wp.vec3(wp.dot(n, d_x), wp.dot(n, d_y), wp.dot(n, d_z)) - blend * mass_grad) / mass
     ramp = crease_tilt_scale(blend)
-    # scale = 1 - faceted (1 - ramp(blend))
-    out.tilt_scale = 1.0 - faceted * (1.0 - ramp[0])
-    out.tilt_scale_gradient = faceted * ramp[1] * blend_grad
+    # scale = 1 - share (1 - ramp(blend))
+    out.tilt_scale = 1.0 - share * (1.0 - ramp[0])
+    out.tilt_scale_gradient = share * ramp[1] * blend_grad
     if mass > 1.0 and mass < 2.0:
         out.tilt_scale_gradient = out.tilt_scale_gradient - (1.0 - ramp[0]) * mass_grad
     return out

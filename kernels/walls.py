@@ -760,7 +760,8 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                             # with the node's place in the particle (as a pair's points, narrow_phase)
                             normal_b = wp.quat_rotate(q_w, wall_node_normal[node_first + index])
                             depth_gradient = -grad_len * outward
-                            smooth = normal_sample(sdf_smooth_normal, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_body)
+                            smooth = normal_sample(sdf_smooth_normal, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_body,
+                                                   0)  # (its normal only)
                             if wp.length_sq(smooth.normal) > 0.0:
                                 push = -wp.quat_rotate(q, smooth.normal)
                                 # n . normal_b with n = -(normal field): moving the particle by dx moves the node

@@ -794,7 +794,7 @@ class SceneBuilder:
         sub_position_parts, sub_normal_parts = [], []  # the split cells, rigid in the body frame
         # the patch model's pairs and mesh walls read the particles' smooth surfaces (Shape.smooth_offset), and
         # its pairs' cells tilt against their smooth normals (Shape.smooth_normals)
-        smooth_parts, smooth_normal_parts, smooth_reach = [], [], []
+        smooth_parts, smooth_normal_parts, smooth_reach, faceted_shapes = [], [], [], []
         smooth = feats.patch
         sampler = feats.sampler.value
         offset = 0
@@ -811,6 +811,7 @@ class SceneBuilder:
                 smooth_parts.append(np.asarray(shape.smooth_offset(dev), dtype=np.float32).ravel(order="F")
                                     if grid is not None else np.zeros(0, dtype=np.float32))
                 smooth_reach.append(float(np.max(shape.smooth_offset(dev))) if grid is not None else 0.0)
+                faceted_shapes.append(int(grid is not None and np.max(shape.smooth_faceted_share(dev)) > 0.0))
                 # each normal at length 1 + its faceted share (Model.sdf_smooth_normal)
                 smooth_normal_parts.append(
                     (np.asarray(shape.smooth_normals(dev), dtype=np.float32)
@@ -932,6 +933,7 @@ class SceneBuilder:
             shape_cell_reach=arr(np.asarray(cell_reach, dtype=np.float32), float),
             shape_smooth_reach=arr(np.asarray(smooth_reach if smooth else [0.0] * len(self.shapes), dtype=np.float32),
                                    float),
+            shape_faceted=arr(np.asarray(faceted_shapes if smooth else [0] * len(self.shapes), dtype=np.int32), int),
             material_pair_e_star=arr(e_star.ravel().astype(np.float32), float),
             material_pair_damping=arr(damping.ravel().astype(np.float32), float),
             material_pair_friction=arr(friction.ravel().astype(np.float32), float),

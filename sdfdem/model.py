@@ -98,6 +98,10 @@ class Model:
     shape_smooth_reach: wp.array
     """Under the patch model, how far each shape's smooth surface lies outside its facets at most (the largest
     of ``Shape.smooth_offset``) [m], float32, shape (S,); zeros otherwise."""
+    shape_faceted: wp.array
+    """Under the patch model, 1 for a shape with faceted parts (``Shape.smooth_faceted_share`` above 0
+    somewhere), whose pair cells' tilt is then let go across its creases (``kernels.sdf.normal_sample``), 0 for
+    a curved one, int32, shape (S,); zeros otherwise."""
 
     # materials (pair tables, row-major over (material a, material b))
     material_pair_e_star: wp.array
