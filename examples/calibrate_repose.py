@@ -74,7 +74,8 @@ def main(argv=None):
         summary = {"command": "python examples/calibrate_repose.py " + " ".join(argv or sys.argv[1:]),
                    "warp": wp.config.version, "platform": platform_info(resolve_device(args.device)),
                    **result.as_dict()}
-        tag = "rolling" if args.fix_friction is not None else "both"
+        tag = ("rolling" if args.fix_friction is not None else "both") + \
+              ("" if args.contact_model == "node" else f"_{args.contact_model}")
         with open(os.path.join(args.report, f"calibrate_repose_{tag}.json"), "w") as f:
             json.dump(summary, f, indent=1)
         plot(result, os.path.join(args.report, f"calibrate_repose_{tag}.png"))
