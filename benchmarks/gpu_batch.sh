@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One GPU batch in parts (one device call each): CUDA tests, step times against an older tree, and
 # the paper's full-size hopper under the spring law. Results go under $OUT (the device tool's folder).
-#   bash benchmarks/gpu_batch.sh PART [OLD_TREE]
+#   bash benchmarks/gpu_batch.sh PART [OLD_TREE] [A_TREE]
 # PART: tests | tests-parallel | speed-new | speed-old | hopper | hopper-parallel | hopper-rolling |
 #       hopper-rolling-parallel | quick | seed0-parallel | drum | mesh-walls | silo | batch | speed-baseline |
 #       equipment | clusters | patch | narrow-ab. tests-parallel stops each group after $TEST_TIMEOUT s (540). OLD_TREE: a folder holding an older sdfdem package
@@ -138,10 +138,13 @@ patch)  # the patch model on CUDA (its wall kernel's split cells and smooth offs
     2>&1 | tail -6
   timeout 120 python3 -m benchmarks.contact_model_cost --device cuda --n 1000 100000 --splits 1,3 \
     --out "$out/contact_model_cost_cuda.jsonl" 2>&1 | tail -8 ;;
-narrow-ab)  # this tree's narrow phase against OLD_TREE's, alternated on one pack (bash benchmarks/make_old_tree.sh
-  # 67561ba OLD_TREE: the tree that worked in the world frame)
+narrow-ab)  # a narrow phase against OLD_TREE's, alternated on one pack (bash benchmarks/make_old_tree.sh 67561ba
+  # OLD_TREE: the tree that worked in the world frame), run from A_TREE (make_old_tree.sh c662546 A_TREE: the A
+  # frame, the last tree whose kernel takes the world-frame tree's arguments; 498ee30 added Model.shape_faceted)
+  # or from this tree when A_TREE is not given (OLD_TREE then from 498ee30 on)
   [ -n "$old" ] || { echo "narrow-ab needs OLD_TREE"; exit 2; }
-  python3 -m benchmarks.narrow_ab --old "$old" --device cuda --n 1000 100000 --out "$out/narrow_ab_cuda.jsonl" ;;
+  (cd "${3:-.}" && PYTHONPATH=.:${PYTHONPATH:-} python3 -m benchmarks.narrow_ab --old "$old" --device cuda \
+    --n 1000 100000 --out "$out/narrow_ab_cuda.jsonl") ;;
 batch)  # batched worlds: K = 1, 8, 64, 256 full-size hoppers (doors shut) in one simulator, throughput
   python3 -m benchmarks.batch_throughput --device cuda --out "$out" ;;
 silo)  # Beverloo's constants from the silo (0.1 m, spheres r 2.5 mm) at orifices of 4, 5, 6, 8 particle diameters
