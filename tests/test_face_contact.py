@@ -161,3 +161,20 @@ def test_curved_parts_keep_their_tilt_and_a_rim_impact_keeps_its_energy():
     sim.step(20000)
     assert sim.contact_count() == 0 and sim.max_depth() > 1e-5, "it hit and came apart"
     assert sim.energies()["kinetic"] == pytest.approx(e0, rel=1e-4)
+
+
+def test_a_coarse_mesh_is_subdivided_on_request_and_a_runaway_subdivision_is_refused():
+    """``subdivisions=k`` cuts each triangle of any mesh into 4^k with its faces kept flat (the solid and its
+    mass properties unchanged); a level that would pass the triangle limit is refused by name."""
+    import trimesh
+
+    from sdfdem import InputError
+
+    mesh = trimesh.creation.box(extents=(SIDE, SIDE, HEIGHT))
+    coarse, fine = Shape.from_trimesh(mesh, cells_across=16), Shape.from_trimesh(mesh, subdivisions=1, cells_across=16)
+    assert (coarse.node_count, fine.node_count) == (8, 26) and len(fine.faces) == 4 * len(coarse.faces)
+    assert fine.volume == pytest.approx(coarse.volume, rel=1e-12)
+    assert np.allclose(fine.principal_inertia, coarse.principal_inertia, rtol=1e-9)
+    assert coarse.flat_face_node_gap() > 1.0 and fine.flat_face_node_gap() == pytest.approx(0.0, abs=1e-9)
+    with pytest.raises(InputError, match="subdivisions"):
+        Shape.from_trimesh(trimesh.creation.icosphere(subdivisions=4), subdivisions=5)
