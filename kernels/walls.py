@@ -101,6 +101,8 @@ class WallContact:
     """Depth of the node inside the wall [m]; <= 0 means no contact."""
     normal: wp.vec3
     """Unit normal pushing the node out of the wall (world frame)."""
+    untilt: float
+    """How much of a patch cell's tilt against ``normal`` to let go (0: none; :func:`edge_untilt`)."""
 
 
 @wp.func
@@ -126,6 +128,24 @@ def box_contact(p_rel: wp.vec3, rotation: wp.quat, half: wp.vec3) -> WallContact
     out.depth = -q[axis]
     out.normal = wp.quat_rotate(rotation, n)
     return out
+
+
+#: Angles [deg] between a point's direction from a mesh edge (or corner) outside a solid mesh wall and the
+#: closest face's normal, below which a patch cell keeps its tilt against that direction and above which it
+#: lets go of it (a smoothstep between; continuous with the face's region, where the angle is 0). Beyond a
+#: convex edge the surface is no plane at that direction, and a flat cell tilted against it reached across
+#: the edge into empty space: a slab resting over a mesh table's edge was thrown off it.
+EDGE_TILT_KEPT = wp.constant(0.9848078)  # cos 10 deg
+EDGE_TILT_GONE = wp.constant(0.9396926)  # cos 20 deg
+
+
+@wp.func
+def edge_untilt(direction: wp.vec3, face_normal: wp.vec3) -> float:
+    """:attr:`WallContact.untilt` of a point outside a solid mesh beyond an edge: 0 while ``direction`` (from
+    the edge to the point) is within 10 deg of the closest face's normal, 1 beyond 20 deg."""
+    t = (wp.dot(direction, face_normal) - EDGE_TILT_GONE) / (EDGE_TILT_KEPT - EDGE_TILT_GONE)
+    t = wp.clamp(t, 0.0, 1.0)
+    return 1.0 - t * t * (3.0 - 2.0 * t)
 
 
 @wp.func
@@ -229,6 +249,7 @@ def mesh_contact(mesh: wp.uint64, p: wp.vec3, half_thickness: float, side: float
             elif not on_surface:
                 out.depth = -d
                 out.normal = (p - cp) / d
+                out.untilt = edge_untilt(out.normal, wp.mesh_eval_face_normal(mesh, q.face))
         return out
     q = wp.mesh_query_point_no_sign(mesh, p, reach + half_thickness)
     if not q.result:
@@ -338,11 +359,11 @@ def make_add_point(features):
     def add_point(acc: WallSums, depth: float, n: wp.vec3, arm: wp.vec3, v_rel: wp.vec3, area_weight: float,
                   share: float, normal_b: wp.vec3, cell: wp.vec2, turn_sign: float, e_star: float, r: float,
                   m_i: float, beta: float, mu: float, friction_speed: float, depth_gradient: wp.vec3,
-                  tilt: wp.vec3) -> WallSums:
+                  tilt: wp.vec3, tilt_scale: float) -> WallSums:
         weight = share * area_weight  # the share of the point's cell on the contact (patch model)
         pc = PatchCell()
         if wp.static(patch):  # the point's cell (normal_b: the point's own surface normal)
-            pc = patch_cell(depth, weight, n, normal_b, cell, 1.0)  # a plane or a box face: no crease
+            pc = patch_cell(depth, weight, n, normal_b, cell, tilt_scale)
             if pc.reach <= 0.0:
                 return acc
         out = WallSums()  # a copy, field by field, with this point added
@@ -468,6 +489,7 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                                  face_first)
                 out.depth = c.depth
                 out.normal = wp.quat_rotate(q_w, c.normal)
+                out.untilt = c.untilt
         return out
 
     @wp.kernel(enable_backward=False, module="unique", module_options=module_options(deterministic, records_per_thread))
@@ -689,7 +711,8 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                                 acc = add_point(acc, cs.depth, cs.normal, arm_c, v_s,
                                                 area_weight / float(wp.static(split_cells)),
                                                 patch_share(cs.normal, normal_s), normal_s, sub_cell_c, -1.0, e_star,
-                                                r, m_i, beta, mu, friction_speed, wp.vec3(0.0), wp.vec3(0.0))
+                                                r, m_i, beta, mu, friction_speed, wp.vec3(0.0), wp.vec3(0.0),
+                                                1.0 - cs.untilt)
                             continue
                     if depth <= cell[1] - 0.5 * PATCH_TILT_MAX * cell[0]:
                         continue
@@ -705,7 +728,7 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                 if wp.static(moving):
                     v_rel = v_rel - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm)
                 acc = add_point(acc, depth, n, arm, v_rel, area_weight, cell_share, normal_b, cell, -1.0, e_star, r,
-                                m_i, beta, mu, friction_speed, wp.vec3(0.0), wp.vec3(0.0))
+                                m_i, beta, mu, friction_speed, wp.vec3(0.0), wp.vec3(0.0), 1.0 - c.untilt)
             if wp.static(meshes):  # the wall's own nodes near the particle, in the particle's SDF
                 if kind == WALL_MESH:
                     half = wall_half_thickness[w]
@@ -780,7 +803,7 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                         # a point (no cell): the tilt against the particle's faceted SDF would follow its facets
                         acc = add_point(acc, depth, push, arm, v_rel, area_weight, cell_share, normal_b,
                                         wp.vec2(0.0), 1.0, e_star, r, m_i, beta, mu, friction_speed, depth_gradient,
-                                        tilt)
+                                        tilt, 1.0)
             if reversed_count > 0:  # integer atomics: deterministic as they are
                 wp.atomic_add(reversed_out, 2, reversed_count)
                 wp.atomic_max(reversed_out, 3, i * wall_count + w + 1)

@@ -178,3 +178,28 @@ def test_a_coarse_mesh_is_subdivided_on_request_and_a_runaway_subdivision_is_ref
     assert coarse.flat_face_node_gap() > 1.0 and fine.flat_face_node_gap() == pytest.approx(0.0, abs=1e-9)
     with pytest.raises(InputError, match="subdivisions"):
         Shape.from_trimesh(trimesh.creation.icosphere(subdivisions=4), subdivisions=5)
+
+
+@pytest.mark.parametrize("table", ["mesh", "box"])
+def test_a_slab_over_a_tables_edge_rests_on_it(table):
+    """A slab (9 x 9 nodes a face) on a table, its centre 3 mm inside the table's edge, turned 30 deg so that
+    its face hangs over the edge: it rests on the top at its height, the table carrying its weight, at rest.
+    On a mesh table the patch model once tilted the cells beyond the edge against the direction from the edge
+    (the solid mesh's distance gradient there), which threw the slab off the table within 0.2 s."""
+    import trimesh
+
+    shape = Shape.box(SIDE, SIDE, HEIGHT, subdivisions=3, cells_across=32)
+    b = SceneBuilder(gravity=(0.0, 0.0, -9.81))
+    if table == "mesh":  # top face at z = 0, edge at x = 0.05
+        b.add_mesh_wall(trimesh.creation.box((0.1, 0.1, 0.02)), MAT, position=(0.0, 0.0, -0.01), name="table")
+    else:
+        b.add_box((0.0, 0.0, -0.01), (0.1, 0.1, 0.02), MAT, name="table")
+    b.add_particle(shape, MAT, position=(0.047, 0.0, 0.5 * HEIGHT + 3e-4), orientation=quat_from_euler_deg(z=30.0))
+    sim = b.build("cpu", dt=2e-5, features=Features(contact_model="patch"))
+    sim.step(15000)
+    mg = sim.masses()[0] * 9.81
+    # where it was put (the landing slips it 25 um), on the top at its half height (1 um of overlap)
+    assert sim.positions()[0][:2] == pytest.approx([0.047, 0.0], abs=1e-4)
+    assert sim.positions()[0][2] == pytest.approx(0.5 * HEIGHT, abs=5e-6)
+    assert sim.wall_reactions()[0] == pytest.approx([0.0, 0.0, -mg], abs=2e-3 * mg)
+    assert sim.energies()["kinetic"] < 1e-8 * mg * HEIGHT
