@@ -108,6 +108,25 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                 s.gradient = s.gradient - h.gradient
         return s
 
+    @wp.func
+    def add_pair_wrench(force_out: wp.array(dtype=wp.vec3), torque_i_out: wp.array(dtype=wp.vec3),
+                        torque_j_out: wp.array(dtype=wp.vec3), p: int, b_is_j: bool, force_on_b: wp.vec3,
+                        torque_a: wp.vec3, torque_b: wp.vec3):
+        """Adds a wrench summed in one direction (A samples B) to pair ``p``'s slots, which hold the force on j
+        and the torques on i and j about their centres: ``force_on_b`` is the force on B, ``torque_a`` and
+        ``torque_b`` the torques on A and B [N, N m, world frame]; when B is i the force changes sign and
+        the torques swap."""
+        if b_is_j:
+            wp.atomic_add(force_out, p, force_on_b)
+            if wp.static(rotation):
+                wp.atomic_add(torque_i_out, p, torque_a)
+                wp.atomic_add(torque_j_out, p, torque_b)
+        else:
+            wp.atomic_sub(force_out, p, force_on_b)
+            if wp.static(rotation):
+                wp.atomic_add(torque_i_out, p, torque_b)
+                wp.atomic_add(torque_j_out, p, torque_a)
+
     @wp.kernel(enable_backward=False, module="unique", module_options=module_options(deterministic))
     def narrow_phase(
         # Model:
@@ -504,17 +523,9 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                 wp.atomic_max(reversed_depth_out, 0, reversed_deepest)
             if wp.static(track_depth):
                 wp.atomic_max(max_depth_out, 0, depth_max)
-            if wp.static(pair_damping):  # as the forces: on j, about i's and j's centres
-                if a == i:
-                    wp.atomic_add(pair_damp_force_out, p, g_sum)
-                    if wp.static(rotation):
-                        wp.atomic_add(pair_damp_torque_i_out, p, g_t_a)
-                        wp.atomic_add(pair_damp_torque_j_out, p, g_t_b)
-                else:
-                    wp.atomic_sub(pair_damp_force_out, p, g_sum)
-                    if wp.static(rotation):
-                        wp.atomic_add(pair_damp_torque_i_out, p, g_t_b)
-                        wp.atomic_add(pair_damp_torque_j_out, p, g_t_a)
+            if wp.static(pair_damping):
+                add_pair_wrench(pair_damp_force_out, pair_damp_torque_i_out, pair_damp_torque_j_out, p, a == i,
+                                g_sum, g_t_a, g_t_b)
             if wp.static(sums):  # normal towards j, contact point relative to i
                 wp.atomic_add(pair_stiffness_out, p, k_sum)
                 if a == i:
@@ -526,28 +537,11 @@ def make_narrow_phase_kernel(features, nodes_per_item: int, deterministic: bool 
                     wp.atomic_add(pair_point_out, p, wx_sum - w_sum * d_ab)
                     wp.atomic_add(pair_r2_out, p, wr2_sum - 2.0 * wp.dot(d_ab, wx_sum) + w_sum * wp.dot(d_ab, d_ab))
                 wp.atomic_add(pair_elastic_out, p, w_sum)
-            if wp.static(patch):  # as the forces: on j, about i's and j's centres
+            if wp.static(patch):
                 wp.atomic_add(pair_moment_out, p, q_sum)
-                if a == i:
-                    wp.atomic_add(pair_unit_force_out, p, u_sum)
-                    if wp.static(rotation):
-                        wp.atomic_add(pair_unit_torque_i_out, p, u_t_a)
-                        wp.atomic_add(pair_unit_torque_j_out, p, u_t_b)
-                else:
-                    wp.atomic_sub(pair_unit_force_out, p, u_sum)
-                    if wp.static(rotation):
-                        wp.atomic_add(pair_unit_torque_i_out, p, u_t_b)
-                        wp.atomic_add(pair_unit_torque_j_out, p, u_t_a)
-            if a == i:  # B = j: f_sum is the force on j
-                wp.atomic_add(pair_force_out, p, f_sum)
-                if wp.static(rotation):
-                    wp.atomic_add(pair_torque_i_out, p, t_a_sum)
-                    wp.atomic_add(pair_torque_j_out, p, t_b_sum)
-            else:  # B = i
-                wp.atomic_add(pair_force_out, p, -f_sum)
-                if wp.static(rotation):
-                    wp.atomic_add(pair_torque_i_out, p, t_b_sum)
-                    wp.atomic_add(pair_torque_j_out, p, t_a_sum)
+                add_pair_wrench(pair_unit_force_out, pair_unit_torque_i_out, pair_unit_torque_j_out, p, a == i,
+                                u_sum, u_t_a, u_t_b)
+            add_pair_wrench(pair_force_out, pair_torque_i_out, pair_torque_j_out, p, a == i, f_sum, t_a_sum, t_b_sum)
             wp.atomic_add(pair_contacts_out, p, count)
             if wp.static(track_energy or patch):
                 wp.atomic_add(pair_energy_out, p, e_sum)
