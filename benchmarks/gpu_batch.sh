@@ -4,7 +4,7 @@
 #   bash benchmarks/gpu_batch.sh PART [OLD_TREE] [A_TREE]
 # PART: tests | tests-parallel | speed-new | speed-old | hopper | hopper-parallel | hopper-rolling |
 #       hopper-rolling-parallel | quick | seed0-parallel | drum | mesh-walls | silo | batch | speed-baseline |
-#       equipment | clusters | patch | narrow-ab. tests-parallel stops each group after $TEST_TIMEOUT s (540). OLD_TREE: a folder holding an older sdfdem package
+#       equipment | clusters | patch | narrow-ab | first. tests-parallel stops each group after $TEST_TIMEOUT s (540). OLD_TREE: a folder holding an older sdfdem package
 # (its kernels/ and scenes/ inside it) and its benchmarks/, for the "old" rows of the comparison.
 set -uo pipefail
 part=$1; old=${2:-}
@@ -138,6 +138,19 @@ patch)  # the patch model on CUDA (its wall kernel's split cells and smooth offs
     2>&1 | tail -6
   timeout 120 python3 -m benchmarks.contact_model_cost --device cuda --n 1000 100000 --splits 1,3 \
     --out "$out/contact_model_cost_cuda.jsonl" 2>&1 | tail -8 ;;
+first)  # the first call on a fresh machine (up to 480 s): the CUDA tests in four groups (each capped at
+  # $TEST_TIMEOUT, 250 s here) and, beside them, the patch model's impacts, rebounds and box stack on CUDA
+  TEST_TIMEOUT=${TEST_TIMEOUT:-250} bash "$0" tests-parallel > "$out/tests_parallel.log" 2>&1 & tp=$!
+  sleep 20  # the tests' installs and first compiles start first
+  timeout 180 python3 -m benchmarks.accuracy --device cuda --models patch --levels 2,3,4 --seeds 2 --out "$out" \
+    > "$out/accuracy.log" 2>&1
+  timeout 70 python3 -m benchmarks.restitution --device cuda --models patch --dampings pair --levels 2,3 --out "$out" \
+    > "$out/restitution.log" 2>&1
+  timeout 60 python3 -m benchmarks.box_stack --device cuda --models patch --label crease-untilt --out "$out" \
+    > "$out/box_stack.log" 2>&1
+  wait $tp
+  cat "$out/gpu.txt"; python3 -c "import warp; print('warp', warp.__version__)"
+  tail -n 5 "$out"/*.log ;;
 narrow-ab)  # a narrow phase against OLD_TREE's, alternated on one pack (bash benchmarks/make_old_tree.sh 67561ba
   # OLD_TREE: the tree that worked in the world frame), run from A_TREE (make_old_tree.sh c662546 A_TREE: the A
   # frame, the last tree whose kernel takes the world-frame tree's arguments; 498ee30 added Model.shape_faceted)
