@@ -15,9 +15,12 @@ import warnings
 
 import numpy as np
 import trimesh
+import warp as wp
 
 from sdfdem import Material, SceneBuilder, SdfdemError, Shape
 from sdfdem.app.cli import main
+
+wp.config.quiet = True  # Warp's banner and module loads would interleave with the table
 
 
 def _pair(distance, speed=0.0, dt=1e-6):
