@@ -12,7 +12,9 @@ holds the upper box above the face. Boxes of ``Shape.box(..., subdivisions=k)``:
 
 The tables (``mesh_table``, ``box_table``): one slab on a 10 x 10 x 2 cm table (a closed mesh wall, or a box
 wall), its centre 3 mm inside the table's edge and turned 0 or 30 deg, so that its face hangs over the edge;
-32 SDF cells across, the patch model. The lift is the slab's height over the table's top, less half its own.
+32 SDF cells across, each model. The lift is the slab's height over the table's top, less half its own; a slab
+that tips over the edge (its centre below the table's top at the end, or out of the scene's domain, which
+stops the run) is recorded as fallen.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import warnings
 import numpy as np
 import warp as wp
 
-from sdfdem import Features, Material, SceneBuilder, Shape
+from sdfdem import Features, Material, SceneBuilder, Shape, SimulationError
 from sdfdem.devices import quiet_warp, resolve_device
 from sdfdem.io.metrics import platform_info
 from sdfdem.transforms import quat_from_euler_deg
@@ -53,7 +55,7 @@ def lift(device, model: str, subdivisions: int, cells_across: int, twist: float)
             "floor_over_weight": float(-sim.wall_reactions()[0][2] / mg)}
 
 
-def table_lift(device, table: str, subdivisions: int, twist: float) -> dict:
+def table_lift(device, table: str, model: str, subdivisions: int, twist: float) -> dict:
     import trimesh
 
     shape = Shape.box(SIDE, SIDE, HEIGHT, subdivisions=subdivisions, cells_across=32)
@@ -66,11 +68,16 @@ def table_lift(device, table: str, subdivisions: int, twist: float) -> dict:
     b.add_particle(shape, mat, position=(0.047, 0.0, 0.5 * HEIGHT + 3e-4), orientation=quat_from_euler_deg(z=twist))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        sim = b.build(device, dt=2e-5, features=Features(contact_model="patch"))
-    sim.step(15000)
+        sim = b.build(device, dt=2e-5, features=Features(contact_model=model))
+    row = {"scene": table, "model": model, "subdivisions": subdivisions, "nodes": shape.node_count,
+           "cells_across": 32, "twist_deg": twist}
+    try:
+        sim.step(15000)
+    except SimulationError as err:  # tipped over the edge and fell out of the scene's domain
+        return {**row, "fell": True, "fell_at_s": sim.time, "error": str(err).splitlines()[0]}
     x = sim.positions()[0]
-    return {"scene": table, "model": "patch", "subdivisions": subdivisions, "nodes": shape.node_count,
-            "cells_across": 32, "twist_deg": twist, "lift_m": float(x[2] - 0.5 * HEIGHT),
+    fell = bool(x[2] < 0.0)  # its centre below the table's top: it tipped over the edge
+    return {**row, "fell": fell, "lift_m": float(x[2] - 0.5 * HEIGHT),
             "shift_m": float(np.linalg.norm(x[:2] - [0.047, 0.0])),
             "floor_over_weight": float(-sim.wall_reactions()[0][2] / (sim.masses()[0] * 9.81))}
 
@@ -96,13 +103,20 @@ def main(argv=None):
                     r = rows[-1]
                     print(f"{model} {cells} cells {r['nodes']} nodes twist {twist:.0f}: "
                           f"lift {1e6 * r['lift_m']:.1f} um, floor {r['floor_over_weight']:.4f} m g", flush=True)
-    for table in [t for t in scenes if t.endswith("_table")]:
-        for level in (2, 3, 4):
-            for twist in (0.0, 30.0):
-                rows.append(table_lift(dev, table, level, twist))
-                r = rows[-1]
-                print(f"{table} {r['nodes']} nodes twist {twist:.0f}: lift {1e6 * r['lift_m']:.1f} um, shift "
-                      f"{1e3 * r['shift_m']:.2f} mm, table {r['floor_over_weight']:.4f} m g", flush=True)
+    for model in args.models.split(","):
+        for table in [t for t in scenes if t.endswith("_table")]:
+            for level in (2, 3, 4):
+                for twist in (0.0, 30.0):
+                    rows.append(table_lift(dev, table, model, level, twist))
+                    r = rows[-1]
+                    head = f"{model} {table} {r['nodes']} nodes twist {twist:.0f}:"
+                    if r["fell"] and "fell_at_s" in r:
+                        print(f"{head} fell off and left the scene at {r['fell_at_s']:.3f} s", flush=True)
+                    elif r["fell"]:
+                        print(f"{head} fell off (centre {1e3 * r['lift_m']:.1f} mm from resting)", flush=True)
+                    else:
+                        print(f"{head} lift {1e6 * r['lift_m']:.1f} um, shift {1e3 * r['shift_m']:.2f} mm, "
+                              f"table {r['floor_over_weight']:.4f} m g", flush=True)
     command = "python -m benchmarks.box_stack " + " ".join(sys.argv[1:] if argv is None else argv)
     result = {"label": args.label, "command": command,
               "warp": wp.config.version, "platform": platform_info(dev), "wall_time_s": time.perf_counter() - t0,
