@@ -13,6 +13,10 @@ constrains a curve in the (friction, rolling_friction) plane, not a point: the r
 along that curve is what this single measurement leaves open; fix one parameter from another test
 (an inclined-plane sliding test for the friction) to pin the other.
 
+A heap's angle scatters between placements of the same beads (the pile's ``seed``): ``--seeds K`` runs every
+sample K times and hands the filter the mean, and ``--noise DEG`` (that scatter's standard deviation) keeps the
+likelihood from narrowing below the mean's noise, so the posterior cannot settle on one lucky run.
+
 On a GPU, ``--device cuda --worlds-per-task auto`` steps each iteration's runs as the worlds of one
 simulator (the pile's 266 beads leave a GPU idle alone).
 """
@@ -43,6 +47,11 @@ def main(argv=None):
                    help="calibrate only the rolling friction, with this sliding friction")
     p.add_argument("--contact-model", default="patch", choices=["patch", "node"],
                    help="the pile's normal contact model (patch, the default; node, the paper's rule)")
+    p.add_argument("--seeds", type=int, default=1,
+                   help="runs per sample (pile seeds 0 .. K-1), their mean angle handed to the filter")
+    p.add_argument("--noise", type=float, default=None,
+                   help="the angle's standard deviation between seeds [deg]: the likelihood stays at least as wide "
+                        "as the mean's noise")
     p.add_argument("--out", default="calibration/repose")
     p.add_argument("--report", default=None, help="also write the summary JSON and a plot here (a folder)")
     args = p.parse_args(argv)
@@ -61,7 +70,8 @@ def main(argv=None):
         fixed["friction"] = args.fix_friction
     result = calibrate("pile", parameters, {"triangle_angle_deg": args.target}, out=args.out, fixed=fixed,
                        samples=args.samples, iterations=args.iterations, device=args.device,
-                       num_cpus=args.num_cpus, address=args.address,
+                       num_cpus=args.num_cpus, address=args.address, seeds=args.seeds,
+                       noise=None if args.noise is None else {"triangle_angle_deg": args.noise},
                        worlds_per_task=args.worlds_per_task if args.worlds_per_task == "auto" else
                        int(args.worlds_per_task))
     for name in result.parameters:
@@ -75,7 +85,8 @@ def main(argv=None):
                    "warp": wp.config.version, "platform": platform_info(resolve_device(args.device)),
                    **result.as_dict()}
         tag = ("rolling" if args.fix_friction is not None else "both") + \
-              ("" if args.contact_model == "node" else f"_{args.contact_model}")
+              ("" if args.contact_model == "node" else f"_{args.contact_model}") + \
+              ("" if args.seeds == 1 else f"_seeds{args.seeds}")
         with open(os.path.join(args.report, f"calibrate_repose_{tag}.json"), "w") as f:
             json.dump(summary, f, indent=1)
         plot(result, os.path.join(args.report, f"calibrate_repose_{tag}.png"))

@@ -22,6 +22,14 @@ the posterior's spread is then what the ensemble cannot tell apart at that width
 the observations do not constrain (two parameters against one angle: any point on a curve fits)
 keeps a wide spread, and ``result.samples`` shows the curve.
 
+A metric that scatters between runs of the same parameters (a heap's angle depends on how its particles
+were placed: ``seed``) makes one run a noisy reading of its sample. ``seeds=K`` runs every sample K times
+(scene option ``seed`` = 0 .. K-1) and hands GrainLearning the mean; ``noise`` (metric -> its standard
+deviation between seeds of one sample, in the metric's units) keeps the likelihood at least as wide as
+the noise of that mean (std / sqrt(K)), so the posterior cannot collapse on one lucky sample: without it
+GrainLearning narrows the width until only ``ess_target`` of the ensemble carries weight, however noisy
+the metric.
+
 A run that fails its health check (a sample whose parameters make the scene blow up) has no metrics:
 it is given a misfit of :data:`FAILED_MISFIT` times the observations, which leaves it no posterior
 weight, and its entry in ``result.samples`` holds the ``error``. An iteration whose runs all fail
@@ -51,8 +59,8 @@ class CalibrationResult:
     ``mean`` / ``std``: the posterior mean and standard deviation of each parameter over the last
     ensemble; ``most_probable``: the sample of the last ensemble with the highest posterior weight,
     and ``most_probable_metrics`` what its run measured; ``samples``: every run of every iteration
-    (parameters, metrics, posterior weight within its iteration); ``runs``: how many runs it took
-    (those of an earlier, interrupted attempt included); ``wall_s``: this call's wall time.
+    (parameters, metrics, posterior weight within its iteration); ``runs``: how many scene runs it took,
+    samples times seeds (those of an earlier, interrupted attempt included); ``wall_s``: this call's wall time.
     """
 
     parameters: list[str]
@@ -75,7 +83,8 @@ def calibrate(scene: str, parameters: dict, targets: dict, *, out: str, fixed: d
               samples: int = 10, iterations: int = 3, device: str = "cpu", steps: int | None = None,
               time: float | None = None, weights: dict | None = None, ess_target: float = 0.3,
               seed: int = 0, address: str | None = None, num_cpus: int | None = None,
-              worlds_per_task: int | str = 1, progress: bool = True) -> CalibrationResult:
+              worlds_per_task: int | str = 1, seeds: int = 1, noise: dict | None = None,
+              progress: bool = True) -> CalibrationResult:
     """Calibrate ``parameters`` (scene option -> (low, high)) so that the scene's metrics match
     ``targets`` (metric name -> measured value).
 
@@ -95,6 +104,10 @@ def calibrate(scene: str, parameters: dict, targets: dict, *, out: str, fixed: d
         address, num_cpus: the Ray cluster to attach to, or the local instance's CPUs.
         worlds_per_task: runs per Ray task, stepped as the worlds of one simulator (a sweep's
             ``worlds_per_task``; ``"auto"`` sizes them to the device: tens of worlds on a GPU).
+        seeds: runs per sample, with the scene's ``seed`` option 0 .. seeds-1; the sample's metrics are their
+            mean (over the runs that did not fail), each run's are kept in ``samples[i]["metrics_by_seed"]``.
+        noise: metric -> standard deviation of the metric between seeds [its units]: the likelihood's width
+            is kept at least that of the seeds' mean (GrainLearning's ``sigma_lower_bound``).
     """
     try:
         from grainlearning import BayesianCalibration
@@ -115,6 +128,19 @@ def calibrate(scene: str, parameters: dict, targets: dict, *, out: str, fixed: d
         if not np.isfinite(float(value)) or float(value) == 0.0:
             raise InputError(f"target {name!r} = {value!r}: GrainLearning weighs misfits relative to the observed "
                              "value, so it must be finite and non-zero")
+    seeds = int(seeds)
+    if seeds < 1:
+        raise InputError(f"seeds = {seeds}: give at least 1 run per sample")
+    if seeds > 1 and ("seed" in (fixed or {}) or "seed" in names):
+        raise InputError("seeds > 1 sets the scene's seed option (0 .. seeds-1) itself; drop 'seed' from fixed "
+                         "and parameters, or pass seeds=1")
+    noise = {str(k): float(v) for k, v in (noise or {}).items()}
+    for name, value in noise.items():
+        if name not in targets:
+            raise InputError(f"noise is given for {name!r}, which is no target; targets are {sorted(targets)}")
+        if not (np.isfinite(value) and value > 0.0):
+            raise InputError(f"noise[{name!r}] = {value!r}: give the metric's standard deviation between seeds, "
+                             "finite and > 0")
     if samples < 2 or iterations < 1:
         raise InputError(f"samples = {samples}, iterations = {iterations}: a calibration needs at least 2 samples "
                          "and 1 iteration")
@@ -134,6 +160,8 @@ def calibrate(scene: str, parameters: dict, targets: dict, *, out: str, fixed: d
         spec = {"scene": scene, "device": device, "out": os.path.join(out, f"iter{iteration}"), "fixed": fixed,
                 "runs": [{n: float(v) for n, v in zip(names, row)} for row in rows],
                 "worlds_per_task": worlds_per_task}
+        if seeds > 1:
+            spec["seeds"] = list(range(seeds))  # the sweep runs each sample once per seed, in order
         if steps is not None:
             spec["steps"] = int(steps)
         if time is not None:
@@ -147,25 +175,41 @@ def calibrate(scene: str, parameters: dict, targets: dict, *, out: str, fixed: d
         found = _rows_by_id(os.path.join(spec["out"], "results.csv"))
         data = np.zeros((system.num_samples, len(metric_names), 1))
         entries = []
-        for i, run in enumerate(expand_runs(spec)):
-            row = found.get(run["_id"])
-            if row is None:
-                raise RuntimeError(f"run {run['_id']} of iteration {calibration.curr_iter} left no row in "
-                                   f"{spec['out']}/results.csv")
-            metrics = {}
-            if row.get("status") == "failed":  # no metrics: a misfit of FAILED_MISFIT, so its weight is nil
+        runs = expand_runs(spec)
+        for i in range(system.num_samples):
+            group = runs[i * seeds:(i + 1) * seeds]  # the sample's runs, one per seed
+            by_seed, errors = [], []
+            for run in group:
+                row = found.get(run["_id"])
+                if row is None:
+                    raise RuntimeError(f"run {run['_id']} of iteration {calibration.curr_iter} left no row in "
+                                       f"{spec['out']}/results.csv")
+                if row.get("status") == "failed":
+                    errors.append(row.get("error"))
+                    continue
+                metrics = {}
+                for metric in metric_names:
+                    value = row.get(metric, "")
+                    if value in ("", "None"):
+                        raise InputError(f"run {run['_id']} ({_describe(run, names)}) did not report metric "
+                                         f"{metric!r}; its metrics are "
+                                         f"{sorted(k for k in row if not k.startswith('option.'))}")
+                    metrics[metric] = float(value)
+                by_seed.append(metrics)
+            entry = {"iteration": calibration.curr_iter, "run_id": group[0]["_id"],
+                     "parameters": {n: group[0][n] for n in names}}
+            if seeds > 1:
+                entry["run_ids"] = [r["_id"] for r in group]
+                entry["metrics_by_seed"] = by_seed
+            if not by_seed:  # no metrics: a misfit of FAILED_MISFIT, so its weight is nil
                 data[i, :, 0] = [float(targets[m]) * (1.0 + FAILED_MISFIT) for m in metric_names]
-                entries.append({"iteration": calibration.curr_iter, "run_id": run["_id"],
-                                "parameters": {n: run[n] for n in names}, "metrics": {}, "error": row.get("error")})
+                entries.append({**entry, "metrics": {}, "error": errors[0]})
                 continue
-            for j, metric in enumerate(metric_names):
-                value = row.get(metric, "")
-                if value in ("", "None"):
-                    raise InputError(f"run {run['_id']} ({_describe(run, names)}) did not report metric {metric!r}; "
-                                     f"its metrics are {sorted(k for k in row if not k.startswith('option.'))}")
-                data[i, j, 0] = metrics[metric] = float(value)
-            entries.append({"iteration": calibration.curr_iter, "run_id": run["_id"],
-                            "parameters": {n: run[n] for n in names}, "metrics": metrics})
+            mean = {m: float(np.mean([r[m] for r in by_seed])) for m in metric_names}
+            data[i, :, 0] = [mean[m] for m in metric_names]
+            if errors:
+                entry["failed_seeds"] = len(errors)
+            entries.append({**entry, "metrics": mean})
         failed = [e for e in entries if "error" in e]
         if len(failed) == len(entries):
             raise SimulationError(f"every run of calibration iteration {calibration.curr_iter} failed its health "
@@ -184,12 +228,15 @@ def calibrate(scene: str, parameters: dict, targets: dict, *, out: str, fixed: d
             self.gl_errors.append(float(np.dot(self.error_array, self.inference.posterior)))
 
     weight = [1.0 / float((weights or {}).get(m, 1.0)) for m in metric_names]
+    system = {"param_names": names, "param_min": lows, "param_max": highs, "num_samples": int(samples),
+              "obs_data": [[float(targets[m])] for m in metric_names], "obs_names": metric_names,
+              "ctrl_data": [0.0], "inv_obs_weight": weight}
+    if noise:
+        system["sigma_lower_bound"] = likelihood_floor(targets, noise, weight, seeds)
     calibration = Calibration.from_dict({
         "num_iter": int(iterations),
         "callback": run_ensemble,
-        "system": {"param_names": names, "param_min": lows, "param_max": highs, "num_samples": int(samples),
-                   "obs_data": [[float(targets[m])] for m in metric_names], "obs_names": metric_names,
-                   "ctrl_data": [0.0], "inv_obs_weight": weight},
+        "system": system,
         "inference": {"Bayes_filter": {"ess_target": float(ess_target), "scale_cov_with_max": True},
                       "sampling": {"max_num_components": 2, "random_state": int(seed), "slice_sampling": False}},
         "save_fig": -1,
@@ -217,13 +264,28 @@ def calibrate(scene: str, parameters: dict, targets: dict, *, out: str, fixed: d
         parameters=names, targets={m: float(targets[m]) for m in metric_names},
         mean={n: float(v) for n, v in zip(names, mean)}, std={n: float(v) for n, v in zip(names, std)},
         most_probable=dict(last[best]["parameters"]), most_probable_metrics=dict(last[best]["metrics"]),
-        iterations=done, runs=len(history), wall_s=_now() - t0,
-        sigma=[float(s) for s in calibration.inference.sigma_list], samples=history)
+        iterations=done, runs=sum(len(e.get("run_ids", [e["run_id"]])) for e in history), wall_s=_now() - t0,
+        sigma=[float(np.ravel(s)[0]) for s in calibration.inference.sigma_list], samples=history)
     with open(os.path.join(out, "calibration.json"), "w") as f:
         json.dump({"scene": scene, "fixed": fixed, "device": device, "ranges": {n: [lo, hi] for n, lo, hi in
                                                                                zip(names, lows, highs)},
                    **result.as_dict()}, f, indent=1)
     return result
+
+
+def likelihood_floor(targets: dict, noise: dict, inv_weights: list, seeds: int) -> float:
+    """GrainLearning's sigma below which the likelihood would be narrower than the noise of a ``seeds``-run mean.
+
+    Its covariance of metric m is ``sigma * w_m * obs_m^2`` (``scale_cov_with_max``: obs_m the observation; w_m
+    the inverse weight normalised to a unit determinant), so sigma >= noise_m^2 / (seeds w_m obs_m^2) keeps
+    every metric's width at least its noise (std / sqrt(seeds)); metrics without a noise do not bound it."""
+    w = np.asarray(inv_weights, dtype=float)
+    w = w * np.prod(w) ** (-1.0 / len(w))  # GrainLearning's normalisation (compute_inv_normalized_sigma)
+    floor = 0.0
+    for m, wm in zip(targets, w):
+        if m in noise:
+            floor = max(floor, noise[m] ** 2 / (seeds * wm * float(targets[m]) ** 2))
+    return floor
 
 
 def _rows_by_id(table: str) -> dict:
