@@ -105,7 +105,8 @@ def calibrate(scene: str, parameters: dict, targets: dict, *, out: str, fixed: d
         worlds_per_task: runs per Ray task, stepped as the worlds of one simulator (a sweep's
             ``worlds_per_task``; ``"auto"`` sizes them to the device: tens of worlds on a GPU).
         seeds: runs per sample, with the scene's ``seed`` option 0 .. seeds-1; the sample's metrics are their
-            mean (over the runs that did not fail), each run's are kept in ``samples[i]["metrics_by_seed"]``.
+            mean (over the runs that did not fail), each run's are kept in ``samples[i]["metrics_by_seed"]`` (None for a
+            failed run, in the order of ``samples[i]["run_ids"]``).
         noise: metric -> standard deviation of the metric between seeds [its units]: the likelihood's width
             is kept at least that of the seeds' mean (GrainLearning's ``sigma_lower_bound``).
     """
@@ -186,6 +187,7 @@ def calibrate(scene: str, parameters: dict, targets: dict, *, out: str, fixed: d
                                        f"{spec['out']}/results.csv")
                 if row.get("status") == "failed":
                     errors.append(row.get("error"))
+                    by_seed.append(None)  # aligned with run_ids
                     continue
                 metrics = {}
                 for metric in metric_names:
@@ -201,11 +203,12 @@ def calibrate(scene: str, parameters: dict, targets: dict, *, out: str, fixed: d
             if seeds > 1:
                 entry["run_ids"] = [r["_id"] for r in group]
                 entry["metrics_by_seed"] = by_seed
-            if not by_seed:  # no metrics: a misfit of FAILED_MISFIT, so its weight is nil
+            ok = [r for r in by_seed if r is not None]
+            if not ok:  # no metrics: a misfit of FAILED_MISFIT, so its weight is nil
                 data[i, :, 0] = [float(targets[m]) * (1.0 + FAILED_MISFIT) for m in metric_names]
                 entries.append({**entry, "metrics": {}, "error": errors[0]})
                 continue
-            mean = {m: float(np.mean([r[m] for r in by_seed])) for m in metric_names}
+            mean = {m: float(np.mean([r[m] for r in ok])) for m in metric_names}
             data[i, :, 0] = [mean[m] for m in metric_names]
             if errors:
                 entry["failed_seeds"] = len(errors)
