@@ -2,16 +2,28 @@
 # One GPU batch in parts (one device call each): CUDA tests, step times against an older tree, and
 # the paper's full-size hopper under the spring law. Results go under $OUT (the device tool's folder).
 #   bash benchmarks/gpu_batch.sh PART [OLD_TREE] [A_TREE]
-# PART: tests | tests-parallel | speed-new | speed-old | hopper | hopper-parallel | hopper-rolling |
-#       hopper-rolling-parallel | quick | seed0-parallel | drum | mesh-walls | silo | batch | speed-baseline |
-#       equipment | clusters | patch | narrow-ab | first. tests-parallel stops each group after $TEST_TIMEOUT s (540). OLD_TREE: a folder holding an older sdfdem package
+# PART: first | physics | tests | tests-parallel | speed-new | speed-old | hopper | hopper-parallel | hopper-rolling |
+#       hopper-rolling-parallel | quick | seed0-parallel | drum | drum-step | mesh-walls | silo | batch |
+#       speed-baseline | equipment | clusters | patch | narrow-ab. tests-parallel stops each group after $TEST_TIMEOUT s (540). OLD_TREE: a folder holding an older sdfdem package
 # (its kernels/ and scenes/ inside it) and its benchmarks/, for the "old" rows of the comparison.
+# The device returns at most 8 files: a part writes into a staging folder that is packed into $OUT/PART.tgz
+# every 40 s and at the end, so a call cut off at its limit still brings back what had finished.
 set -uo pipefail
 part=$1; old=${2:-}
-out=${OUT:-out}; mkdir -p "$out"
 export PYTHONUNBUFFERED=1
-python3 -m pip install -q --no-deps --no-build-isolation -e . > "$out/install.log" 2>&1 || { cat "$out/install.log"; exit 1; }
-nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv > "$out/gpu.txt" 2>&1
+if [ -z "${GPU_BATCH_STAGE:-}" ]; then  # the outer call: stage, snapshot, install
+  final=${OUT:-out}; mkdir -p "$final"
+  export GPU_BATCH_STAGE; GPU_BATCH_STAGE=$(mktemp -d "/tmp/gpu_batch_$part.XXXX")
+  out=$GPU_BATCH_STAGE
+  snapshot() { tar -czf "$final/$part.tgz.part" -C "$out" . 2>/dev/null; [ $? -le 1 ] && mv -f "$final/$part.tgz.part" "$final/$part.tgz"; }
+  (while sleep 40; do snapshot; done) & snapper=$!
+  trap 'kill $snapper 2>/dev/null; snapshot' EXIT
+  python3 -m pip install -q --no-deps --no-build-isolation -e . > "$out/install.log" 2>&1 || { cat "$out/install.log"; exit 1; }
+  nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv > "$out/gpu.txt" 2>&1
+  python3 -c "import warp; print('warp', warp.__version__)" >> "$out/gpu.txt" 2>&1
+else  # a part run by another part: the same staging folder
+  out=$GPU_BATCH_STAGE
+fi
 packs="--sizes 100000,1000000 --kinds sphere --settle 200 --steps 100"
 case $part in
 tests)  # every test that runs on cuda:0 (device-parametrised, or CUDA-only)
@@ -24,10 +36,12 @@ tests-parallel)  # the CUDA variants in four groups at once (the machine has 16 
   k=0
   for g in "${groups[@]}"; do
     k=$((k+1)); files=$(for f in $g; do printf 'tests/%s ' "$f"; done)
-    timeout "${TEST_TIMEOUT:-540}" python3 -m pytest -q -p no:cacheprovider -rfEx -k "cuda" $files \
-      > "$out/pytest_cuda_$k.log" 2>&1 &
+    timeout "${TEST_TIMEOUT:-540}" python3 -m pytest -q -p no:cacheprovider -rfEx -k "cuda" --timeout 200 $files \
+      --junitxml="$out/junit_$k.xml" -o junit_family=xunit1 > "$out/pytest_cuda_$k.log" 2>&1 &
   done
   wait
+  # the stability cases' figures on CUDA (group 2 holds tests/test_stability.py)
+  python3 -m benchmarks.stability_table --from-junit "$out/junit_2.xml" --out "$out/stability" > /dev/null 2>&1
   tail -n 4 "$out"/pytest_cuda_*.log ;;
 speed-new)  # the persistent list, with the spring law and with the paper's regularised law
   python3 -m benchmarks.step_compare --device cuda --label new-spring $packs --out "$out/step_new_spring.json"
@@ -43,21 +57,19 @@ speed-old)  # the older tree (per-step rebuild through one global counter), same
     --label old-deterministic --deterministic --no-hopper --sizes 100000 --settle 200 --steps 100 \
     --out "$out/step_old_deterministic.json") ;;
 seed0-parallel)  # the least device time: seed 0 of both samples under the spring law, at once (timeout $SEED0_TIMEOUT)
-  runs=$(mktemp -d)
+  runs="$out/runs"; mkdir -p "$runs"
   for sample in spheres ellipsoids; do
     timeout "${SEED0_TIMEOUT:-420}" python3 -m sdfdem.app.cli run hopper --device cuda --quiet --sample $sample --seed 0 \
       --friction spring --json "$runs/${sample}_spring_seed0_cuda.json" > "$runs/${sample}_seed0.log" 2>&1 &
   done
   wait
-  tail -n 2 "$runs"/*.log
-  tar -czf "$out/hopper_seed0.tgz" -C "$runs" . ;;
+  tail -n 2 "$runs"/*.log ;;
 quick)  # when device time is short: seed 0 of the spring-law hopper, and the hopper step old against new
-  runs=$(mktemp -d)
+  runs="$out/runs"; mkdir -p "$runs"
   for sample in spheres ellipsoids; do
     python3 -m sdfdem.app.cli run hopper --device cuda --quiet --sample $sample --seed 0 --friction spring \
       --json "$runs/${sample}_spring_seed0_cuda.json" 2>&1 | tail -2
   done
-  tar -czf "$out/hopper_spring_seed0.tgz" -C "$runs" .
   python3 -m benchmarks.step_compare --device cuda --label new-regularised --friction-model regularised \
     --sizes 100000 --kinds sphere --settle 200 --steps 100 --out "$out/step_new_regularised.json"
   if [ -n "$old" ]; then
@@ -65,17 +77,16 @@ quick)  # when device time is short: seed 0 of the spring-law hopper, and the ho
       --sizes 100000 --kinds sphere --settle 200 --steps 100 --out "$out/step_old.json")
   fi ;;
 hopper)  # full size, both samples, seeds 0-2, the spring law with the paper's mu = 0.2 (nothing tuned)
-  runs=$(mktemp -d)  # JSON + NPZ per run: packed into one archive (the device returns at most 8 files)
+  runs="$out/runs"; mkdir -p "$runs"  # JSON + NPZ per run
   for sample in spheres ellipsoids; do
     for seed in 0 1 2; do
       python3 -m sdfdem.app.cli run hopper --device cuda --quiet --sample $sample --seed $seed \
         --friction spring --json "$runs/${sample}_spring_seed${seed}_cuda.json" 2>&1 | tail -2
     done
-  done
-  tar -czf "$out/hopper_spring.tgz" -C "$runs" . ;;
+  done ;;
 hopper-parallel)  # the six spring-law runs of "hopper", all at once (the counts and angles do not depend on
   # what else shares the GPU; the wall times in these JSONs do, so step times come from speed-new)
-  runs=$(mktemp -d)
+  runs="$out/runs"; mkdir -p "$runs"
   for sample in spheres ellipsoids; do
     for seed in 0 1 2; do
       timeout 560 python3 -m sdfdem.app.cli run hopper --device cuda --quiet --sample $sample --seed $seed \
@@ -83,21 +94,19 @@ hopper-parallel)  # the six spring-law runs of "hopper", all at once (the counts
     done
   done
   wait
-  tail -n 2 "$runs"/*.log
-  tar -czf "$out/hopper_parallel.tgz" -C "$runs" . ;;
+  tail -n 2 "$runs"/*.log ;;
 hopper-rolling-parallel)  # the three soybean runs of "hopper-rolling", all at once
-  runs=$(mktemp -d)
+  runs="$out/runs"; mkdir -p "$runs"
   for seed in 0 1 2; do
     timeout 560 python3 -m sdfdem.app.cli run hopper --device cuda --quiet --sample spheres --seed $seed --friction spring \
       --rolling-friction 0.05 --json "$runs/spheres_spring_rolling0.05_seed${seed}_cuda.json" \
       > "$runs/spheres_rolling_seed${seed}.log" 2>&1 &
   done
   wait
-  tail -n 2 "$runs"/*.log
-  tar -czf "$out/hopper_rolling.tgz" -C "$runs" . ;;
+  tail -n 2 "$runs"/*.log ;;
 drum)  # a 0.3 m drum of 10,060 spheres (r 2.5 mm, 162 nodes) over rotation speed, Fr 4e-3 .. 0.27, at once; then
   # the step of a box of planes holding as many spheres (the suite's pack), alone on the GPU
-  runs=$(mktemp -d)
+  runs="$out/runs"; mkdir -p "$runs"
   for rpm in 5 10 20 40; do
     timeout 500 python3 -m sdfdem.app.cli run drum --device cuda --quiet --diameter 0.3 --length 0.05 --fill 0.3 \
       --rpm $rpm --revolutions 1 --json "$runs/drum_rpm${rpm}_cuda.json" --png "$runs/drum_rpm${rpm}_cuda.png" \
@@ -107,8 +116,7 @@ drum)  # a 0.3 m drum of 10,060 spheres (r 2.5 mm, 162 nodes) over rotation spee
   tail -n 2 "$runs"/*.log
   python3 -c "import json; from benchmarks.suite import measure; from benchmarks.workloads import granular_pack; \
 r = measure(lambda d: granular_pack(10060, 'sphere', size=0.005, spacing=1.001, jitter=0.0), 'cuda'); \
-json.dump(r, open('$runs/box_10060_cuda.json', 'w'), indent=1)"
-  tar -czf "$out/drum.tgz" -C "$runs" . ;;
+json.dump(r, open('$runs/box_10060_cuda.json', 'w'), indent=1)" ;;
 speed-baseline)  # issue 16's figures on the installed Warp: the suite, Warp's example_dem at 1e3..1e6, the dense probe;
   # each capped so the three fit one call, each writing under $OUT as it goes (a capped suite keeps its finished rows)
   timeout 250 python3 -m benchmarks run --device cuda --out "$out/suite" 2>&1 | tail -20
@@ -126,10 +134,25 @@ clusters)  # the narrow phase's node clusters on CUDA: step times and the dense 
   (cd "$old" && PYTHONPATH=.:${PYTHONPATH:-} timeout 150 python3 -m benchmarks.probe --device cuda --n 1000000 \
     --kind ellipsoid --settle 6000 --steps 300) > "$out/probe_ellipsoid_dense_before_clusters_cuda.jsonl" 2>&1
   tail -n 2 "$out"/*.jsonl ;;
-equipment)  # what fits one call after the batch: batched worlds, the mesh-wall cost, inactive slots (each capped)
-  timeout 300 python3 -m benchmarks.batch_throughput --device cuda --out "$out" 2>&1 | tail -6
-  timeout 120 python3 -m benchmarks.mesh_wall_cost --device cuda --out "$out/mesh_wall_cost_cuda.json" 2>&1 | tail -4
-  timeout 100 python3 -m benchmarks.empty_slots --device cuda --out "$out/empty_slots_cuda.json" 2>&1 | tail -4 ;;
+equipment)  # timed, alone on the GPU, in this order (each capped; what a call's limit cuts off is lost): batched
+  # worlds, the mesh-wall cost, the drum's step beside a box of planes holding as many spheres, inactive
+  # slots, the patch model's cost in a pack
+  timeout 240 python3 -m benchmarks.batch_throughput --device cuda --out "$out" 2>&1 | tail -6
+  timeout 100 python3 -m benchmarks.mesh_wall_cost --device cuda --out "$out/mesh_wall_cost_cuda.json" 2>&1 | tail -4
+  timeout 90 bash "$0" drum-step 2>&1 | tail -4
+  timeout 80 python3 -m benchmarks.empty_slots --device cuda --out "$out/empty_slots_cuda.json" 2>&1 | tail -4
+  timeout 100 python3 -m benchmarks.contact_model_cost --device cuda --n 1000 100000 --splits 1,3 \
+    --out "$out/contact_model_cost_cuda.jsonl" 2>&1 | tail -8 ;;
+drum-step)  # the drum of "physics" turning at 40 rpm for 0.1 revolution (its steps/s in the JSON), then the
+  # suite's box of planes holding as many spheres, under the drum's contact model, time step and SDF resolution
+  runs="$out/runs"; mkdir -p "$runs"
+  python3 -m sdfdem.app.cli run drum --device cuda --quiet --diameter 0.3 --length 0.05 --fill 0.3 --rpm 40 \
+    --revolutions 0.1 --json "$runs/drum_step_cuda.json" 2>&1 | tail -2
+  n=$(python3 -c "import json; print(json.load(open('$runs/drum_step_cuda.json'))['particles'])") || n=10060
+  python3 -c "import json; from benchmarks.suite import measure; from benchmarks.workloads import granular_pack; \
+from sdfdem import Features; f = Features(contact_model='patch', friction_model='spring'); \
+r = measure(lambda d: granular_pack($n, 'sphere', size=0.005, spacing=1.001, jitter=0.0, cells_across=32), 'cuda', \
+dt=2e-5, build_options={'features': f}); json.dump(r, open('$runs/box_${n}_cuda.json', 'w'), indent=1)" ;;
 patch)  # the patch model on CUDA (its wall kernel's split cells and smooth offset never ran there): the impacts,
   # the split cells, the restitution sweep, each capped and written under $OUT as it finishes
   timeout 280 python3 -m benchmarks.accuracy --device cuda --models patch --levels 2,3,4 --seeds 2 --out "$out" 2>&1 | tail -4
@@ -139,8 +162,11 @@ patch)  # the patch model on CUDA (its wall kernel's split cells and smooth offs
   timeout 120 python3 -m benchmarks.contact_model_cost --device cuda --n 1000 100000 --splits 1,3 \
     --out "$out/contact_model_cost_cuda.jsonl" 2>&1 | tail -8 ;;
 first)  # the first call on a fresh machine (up to 480 s): the CUDA tests in four groups (each capped at
-  # $TEST_TIMEOUT, 250 s here) and, beside them, the patch model's impacts, rebounds and box stack on CUDA
+  # $TEST_TIMEOUT, 250 s here) and, beside them, the patch model's impacts, rebounds and box stack, and the
+  # physics runs that no timing is read from: the drum at 10,060 spheres over rotation speed and the full-size
+  # silo over orifice sizes (spheres, ellipsoids), each capped at $PHYSICS_TIMEOUT (430 s)
   TEST_TIMEOUT=${TEST_TIMEOUT:-250} bash "$0" tests-parallel > "$out/tests_parallel.log" 2>&1 & tp=$!
+  PHYSICS_TIMEOUT=${PHYSICS_TIMEOUT:-430} bash "$0" physics > "$out/physics.log" 2>&1 & ph=$!
   sleep 20  # the tests' installs and first compiles start first
   timeout 180 python3 -m benchmarks.accuracy --device cuda --models patch --levels 2,3,4 --seeds 2 --out "$out" \
     > "$out/accuracy.log" 2>&1
@@ -148,9 +174,23 @@ first)  # the first call on a fresh machine (up to 480 s): the CUDA tests in fou
     > "$out/restitution.log" 2>&1
   timeout 60 python3 -m benchmarks.box_stack --device cuda --models patch --label crease-untilt --out "$out" \
     > "$out/box_stack.log" 2>&1
-  wait $tp
-  cat "$out/gpu.txt"; python3 -c "import warp; print('warp', warp.__version__)"
+  wait $tp $ph
+  cat "$out/gpu.txt"
   tail -n 5 "$out"/*.log ;;
+physics)  # the drum (0.3 m, 10,060 spheres of r 2.5 mm, 162 nodes) at 15, 25, 40, 60 rpm (Fr 0.04 .. 0.60) and
+  # the full-size silo's Beverloo sweep for spheres and ellipsoids, all at once (wall times here are shared)
+  runs="$out/runs"; mkdir -p "$runs"
+  for rpm in 15 25 40 60; do
+    timeout "${PHYSICS_TIMEOUT:-560}" python3 -m sdfdem.app.cli run drum --device cuda --quiet --diameter 0.3 \
+      --length 0.05 --fill 0.3 --rpm $rpm --revolutions 1 --json "$runs/drum_rpm${rpm}_cuda.json" \
+      --png "$runs/drum_rpm${rpm}_cuda.png" > "$runs/drum_rpm${rpm}.log" 2>&1 &
+  done
+  for shape in sphere ellipsoid; do
+    timeout "${PHYSICS_TIMEOUT:-560}" python3 -m benchmarks.silo_sweep --device cuda --shape $shape --ratios 8,6,5,4 \
+      --out "$out/silo" --runs "$runs" > "$runs/silo_$shape.log" 2>&1 &
+  done
+  wait
+  tail -n 3 "$runs"/*.log ;;
 narrow-ab)  # a narrow phase against OLD_TREE's, alternated on one pack (bash benchmarks/make_old_tree.sh 67561ba
   # OLD_TREE: the tree that worked in the world frame), run from A_TREE (make_old_tree.sh c662546 A_TREE: the A
   # frame, the last tree whose kernel takes the world-frame tree's arguments; 498ee30 added Model.shape_faceted)
@@ -165,10 +205,9 @@ silo)  # Beverloo's constants from the silo (0.1 m, spheres r 2.5 mm) at orifice
 mesh-walls)  # a BVH query against a sparse narrow band on the drum's contact band
   python3 -m benchmarks.mesh_wall_cost --device cuda --out "$out/mesh_wall_cost_cuda.json" ;;
 hopper-rolling)  # the spheres (the paper's soybeans) with the rolling friction Boac et al. 2010 calibrated for soybeans
-  runs=$(mktemp -d)
+  runs="$out/runs"; mkdir -p "$runs"
   for seed in 0 1 2; do
     python3 -m sdfdem.app.cli run hopper --device cuda --quiet --sample spheres --seed $seed --friction spring \
       --rolling-friction 0.05 --json "$runs/spheres_spring_rolling0.05_seed${seed}_cuda.json" 2>&1 | tail -2
-  done
-  tar -czf "$out/hopper_rolling.tgz" -C "$runs" . ;;
+  done ;;
 esac

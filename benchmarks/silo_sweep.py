@@ -41,6 +41,7 @@ def main(argv=None) -> dict:
     p.add_argument("--shape", default="sphere", choices=["sphere", "ellipsoid"])
     p.add_argument("--scene-option", action="append", default=[], metavar="NAME=VALUE")
     p.add_argument("--out", default="benchmarks/results/silo")
+    p.add_argument("--runs", default=None, metavar="DIR", help="also write each run's JSON (arrays beside) and picture")
     args = p.parse_args(argv)
     quiet_warp()
     scene = get_scene("silo")
@@ -50,14 +51,24 @@ def main(argv=None) -> dict:
         extra[name] = type(getattr(scene.Options, name, value))(value) if hasattr(scene.Options, name) else value
     base = option_defaults(scene, shape=args.shape, **extra)
     d = 2.0 * base.radius
-    rows = []
+    rows, result = [], None
     for ratio in (float(r) for r in args.ratios.split(",")):
         options = option_defaults(scene, **{**base.as_dict(), "orifice": ratio * d})
-        m = run_scene(scene, options, device=args.device, progress=False)
+        name = os.path.join(args.runs, f"silo_{args.shape}_D{ratio:g}d") if args.runs else None
+        m = run_scene(scene, options, device=args.device, progress=False,
+                      json_path=name and name + ".json", png_path=name and name + ".png")
         rows.append({"orifice_over_d": ratio, "orifice": ratio * d, "flow_rate": m.get("flow_rate"),
                      "bulk_density": m.get("bulk_density"), "beverloo_reference": m.get("beverloo_reference"),
                      "steps_per_s": m.get("steps_per_s"), "particles": m.get("particles")})
         print(f"D/d = {ratio:g}: W = {rows[-1]['flow_rate']} kg/s, rho_b = {rows[-1]['bulk_density']}", flush=True)
+        result = _write_result(args, base, m, rows, d)  # after each orifice: a run cut short keeps its rows
+    fit = result["fit"] if result else None
+    print("fit:", fit)
+    return result
+
+
+def _write_result(args, base, m: dict, rows: list[dict], d: float) -> dict:
+    """The rows so far and Beverloo's fit over those that flowed (two at least), written as JSON."""
     ok = [r for r in rows if r["flow_rate"] and r["flow_rate"] > 0.0]
     fit = None
     if len(ok) >= 2:
@@ -70,7 +81,6 @@ def main(argv=None) -> dict:
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, f"silo_{args.shape}_{(m.get('device') or 'cpu').split(':')[0]}.json"), "w") as f:
         json.dump(result, f, indent=1)
-    print("fit:", fit)
     return result
 
 
