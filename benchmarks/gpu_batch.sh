@@ -4,7 +4,7 @@
 #   bash benchmarks/gpu_batch.sh PART [OLD_TREE] [A_TREE]
 # PART: first | physics | tests | tests-parallel | speed-new | speed-old | hopper | hopper-parallel | hopper-rolling |
 #       hopper-rolling-parallel | quick | seed0-parallel | drum | drum-step | mesh-walls | silo | batch |
-#       speed-baseline | equipment | clusters | patch | narrow-ab. tests-parallel stops each group after $TEST_TIMEOUT s (540). OLD_TREE: a folder holding an older sdfdem package
+#       speed-baseline | roofline | equipment | clusters | patch | narrow-ab. tests-parallel stops each group after $TEST_TIMEOUT s (540). OLD_TREE: a folder holding an older sdfdem package
 # (its kernels/ and scenes/ inside it) and its benchmarks/, for the "old" rows of the comparison.
 # The device returns at most 8 files: a part writes into a staging folder that is packed into $OUT/PART.tgz
 # every 40 s and at the end, so a call cut off at its limit still brings back what had finished.
@@ -117,12 +117,25 @@ drum)  # a 0.3 m drum of 10,060 spheres (r 2.5 mm, 162 nodes) over rotation spee
   python3 -c "import json; from benchmarks.suite import measure; from benchmarks.workloads import granular_pack; \
 r = measure(lambda d: granular_pack(10060, 'sphere', size=0.005, spacing=1.001, jitter=0.0), 'cuda'); \
 json.dump(r, open('$runs/box_10060_cuda.json', 'w'), indent=1)" ;;
-speed-baseline)  # issue 16's figures on the installed Warp: the suite, Warp's example_dem at 1e3..1e6, the dense probe;
+speed-baseline)  # issue 16's figures on the installed Warp: the suite, Warp's example_dem at 1e3..1e6, the dense probe
+  # with the narrow stage's hardware counters (roofline);
   # each capped so the three fit one call, each writing under $OUT as it goes (a capped suite keeps its finished rows)
-  timeout 250 python3 -m benchmarks run --device cuda --out "$out/suite" 2>&1 | tail -20
+  timeout 240 python3 -m benchmarks run --device cuda --out "$out/suite" 2>&1 | tail -20
   timeout 150 python3 -m benchmarks.peers --device cuda --out "$out/peers" 2>&1 | tail -6
-  timeout 170 python3 -m benchmarks.probe --device cuda --n 100000 1000000 --kind ellipsoid --settle 6000 --steps 300 \
-    > "$out/probe_ellipsoid_dense_cuda.jsonl" 2>&1; tail -2 "$out/probe_ellipsoid_dense_cuda.jsonl" ;;
+  ROOFLINE_TIMEOUT=185 bash "$0" roofline 2>&1 | tail -4 ;;
+roofline)  # the dense probe (1e6 ellipsoids, 162 nodes, settled 6000 steps, 300 timed) and Nsight Compute's counters
+  # of one narrow stage of it (only that stage is profiled; the timed steps run outside the profiler's range)
+  ncu=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | tail -1)
+  run=(python3 -m benchmarks.roofline --device cuda --n 1000000 --kind ellipsoid --settle 6000 --steps 300
+       --out "$out/roofline_ellipsoid_1e6_cuda.json")
+  if [ -n "$ncu" ]; then
+    timeout "${ROOFLINE_TIMEOUT:-560}" "$ncu" --profile-from-start off --clock-control none --metrics "$(python3 -m benchmarks.roofline --metrics)" \
+      --csv --log-file "$out/ncu_narrow_ellipsoid_1e6.csv" "${run[@]}" > "$out/roofline.log" 2>&1
+  else
+    echo "no ncu on this machine: timing only" > "$out/roofline.log"
+    timeout "${ROOFLINE_TIMEOUT:-560}" "${run[@]}" >> "$out/roofline.log" 2>&1
+  fi
+  tail -n 3 "$out/roofline.log" ;;
 clusters)  # the narrow phase's node clusters on CUDA: step times and the dense 1e6-ellipsoid probe, this tree
   # against OLD_TREE (bash benchmarks/make_old_tree.sh f953189 OLD_TREE: the tree before them), same call
   [ -n "$old" ] || { echo "clusters needs OLD_TREE"; exit 2; }

@@ -1,0 +1,229 @@
+"""The narrow phase against the GPU's limits: its node tests/s, and Nsight Compute's counters of one
+narrow-phase stage of a dense pack (FP32 operations, DRAM and L2 traffic, each as a fraction of the
+device's peak), so the README can say how far from the hardware the stage runs and what bounds it.
+
+Measure (on a CUDA machine with Nsight Compute; only the profiled step's narrow stage is instrumented):
+
+    ncu --profile-from-start off --metrics $(python -m benchmarks.roofline --metrics) --csv \\
+        --log-file ncu.csv python -m benchmarks.roofline --device cuda --n 1000000 --kind ellipsoid \\
+        --settle 4000 --out roofline.json
+
+Tabulate (anywhere; joins the counters with the timing):
+
+    python -m benchmarks.roofline --report ncu.csv --timing roofline.json [--out benchmarks/results/roofline]
+
+The run settles the benchmarks' granular pack (the dense probe's: 162 nodes, the paper's node rule unless
+``--contact-model``), times ``--steps`` steps with CUDA graphs and the stages eagerly, then runs one more
+step eagerly with the CUDA profiler switched on around the narrow stage alone (``cuProfilerStart`` /
+``cuProfilerStop``), which ``--profile-from-start off`` makes the only range Nsight Compute profiles.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import ctypes
+import json
+import os
+import time
+
+#: Nsight Compute metrics read: duration, FP32 instruction counts (an FFMA is two operations), bytes at
+#: DRAM, L2 and L1, each unit's throughput as a percentage of its peak, occupancy and SIMT efficiency.
+METRICS = (
+    "gpu__time_duration.sum",
+    "smsp__sass_thread_inst_executed_op_ffma_pred_on.sum",
+    "smsp__sass_thread_inst_executed_op_fadd_pred_on.sum",
+    "smsp__sass_thread_inst_executed_op_fmul_pred_on.sum",
+    "dram__bytes_read.sum",
+    "dram__bytes_write.sum",
+    "lts__t_bytes.sum",
+    "l1tex__t_bytes.sum",
+    "sm__throughput.avg.pct_of_peak_sustained_elapsed",
+    "sm__pipe_fma_cycles_active.avg.pct_of_peak_sustained_active",
+    "dram__throughput.avg.pct_of_peak_sustained_elapsed",
+    "lts__throughput.avg.pct_of_peak_sustained_elapsed",
+    "l1tex__throughput.avg.pct_of_peak_sustained_active",
+    "sm__warps_active.avg.pct_of_peak_sustained_active",
+    "smsp__thread_inst_executed_per_inst_executed.ratio",
+)
+
+
+def measure(args) -> dict:
+    import warp as wp
+
+    from sdfdem import Features
+    from sdfdem.devices import quiet_warp
+
+    from .workloads import granular_pack
+
+    quiet_warp()
+    sim = granular_pack(args.n, args.kind).build(
+        args.device, dt=5e-5, features=Features(contact_model=args.contact_model)
+    )
+    t0 = time.perf_counter()
+    sim.step(args.settle)  # compiles, captures, and lets the pack form
+    wp.synchronize_device(sim.device)
+    settle_s = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    sim.step(args.steps)
+    wp.synchronize_device(sim.device)
+    step_s = (time.perf_counter() - t1) / args.steps
+    stages = sim.time_stages(max(1, args.steps // 10))
+    pairs, contacts = sim.pair_count(), sim.contact_count()
+    node_tests = 2 * pairs * sim.model.max_nodes  # every node of both bodies of every candidate pair
+
+    profiler = _cuda_profiler() if sim.device.is_cuda else None
+    profiled = []
+
+    @contextlib.contextmanager
+    def around_narrow(name):
+        on = profiler is not None and name == "narrow_phase"
+        if on:
+            wp.synchronize_device(sim.device)
+            profiler.cuProfilerStart()
+        yield
+        if on:
+            wp.synchronize_device(sim.device)
+            profiler.cuProfilerStop()
+            profiled.append(name)
+
+    graph, sim.use_graph = sim.use_graph, False
+    sim.pipeline.hook = around_narrow
+    try:
+        sim.step(1)
+    finally:
+        sim.use_graph, sim.pipeline.hook = graph, None
+    narrow_s = stages.get("narrow_phase")
+    return {
+        "n": args.n, "kind": args.kind, "contact_model": args.contact_model, "device": sim.device.name,
+        "warp": wp.config.version, "settle_steps": args.settle, "settle_s": settle_s, "steps": args.steps,
+        "step_s": step_s, "steps_per_s": 1.0 / step_s, "particle_steps_per_s": args.n / step_s,
+        "stage_s": stages, "pairs": pairs, "contacts": contacts, "nodes_per_shape": sim.model.max_nodes,
+        "node_tests_per_step": node_tests,
+        "node_tests_per_s_eager": node_tests / narrow_s if narrow_s else None,
+        "profiled_stage": profiled[0] if profiled else None,
+    }
+
+
+def _cuda_profiler():
+    """The CUDA driver, for cuProfilerStart / cuProfilerStop (None where it cannot be loaded)."""
+    try:
+        return ctypes.CDLL("libcuda.so.1")
+    except OSError:
+        return None
+
+
+def read_ncu_csv(path: str) -> list[dict]:
+    """Nsight Compute's ``--csv`` output (``--page details`` or raw): one dict per kernel launch,
+    metric name -> value in the unit ncu printed (the unit kept beside it)."""
+    with open(path) as f:
+        lines = [ln for ln in f if ln.startswith('"')]  # ncu's own log lines ("==PROF==") are not CSV
+    rows = list(csv.DictReader(lines))
+    launches: dict[str, dict] = {}
+    for r in rows:
+        if "Metric Name" in r:  # the details page: one row per (launch, metric)
+            k = launches.setdefault(r["ID"], {"kernel": r.get("Kernel Name"), "units": {}})
+            k[r["Metric Name"]] = _number(r["Metric Value"])
+            k["units"][r["Metric Name"]] = r.get("Metric Unit", "")
+        else:  # the raw page: one row per launch, one column per metric (the first data row holds units)
+            if r.get("ID") in ("", None):
+                continue
+            launches[r["ID"]] = {"kernel": r.get("Kernel Name"), "units": {},
+                                 **{m: _number(r[m]) for m in METRICS if m in r}}
+    return list(launches.values())
+
+
+def _number(text: str):
+    try:
+        return float(str(text).replace(",", ""))
+    except ValueError:
+        return text
+
+
+_SCALE = {"": 1.0, "byte": 1.0, "Kbyte": 1e3, "Mbyte": 1e6, "Gbyte": 1e9, "KB": 1e3, "MB": 1e6, "GB": 1e9,
+          "nsecond": 1e-9, "usecond": 1e-6, "msecond": 1e-3, "second": 1.0, "ns": 1e-9, "us": 1e-6, "ms": 1e-3}
+
+
+def report(ncu_csv: str, timing: dict | None) -> dict:
+    """The profiled narrow stage's roofline figures, summed over its kernel launches."""
+    launches = read_ncu_csv(ncu_csv)
+    if not launches:
+        raise SystemExit(f"{ncu_csv}: no kernel launch in this Nsight Compute output")
+
+    def total(metric):
+        return sum(float(k[metric]) * _SCALE.get(k["units"].get(metric, ""), 1.0) for k in launches if metric in k)
+
+    seconds = total("gpu__time_duration.sum")
+    flops = 2.0 * total("smsp__sass_thread_inst_executed_op_ffma_pred_on.sum") + total(
+        "smsp__sass_thread_inst_executed_op_fadd_pred_on.sum") + total(
+        "smsp__sass_thread_inst_executed_op_fmul_pred_on.sum")
+    dram = total("dram__bytes_read.sum") + total("dram__bytes_write.sum")
+    # percentages: the time-weighted mean over the launches
+    def pct(metric):
+        d = "gpu__time_duration.sum"
+        w = [(float(k.get(d, 0.0)) * _SCALE.get(k["units"].get(d, ""), 1.0), k[metric])
+             for k in launches if isinstance(k.get(metric), float)]
+        tw = sum(a for a, _ in w)
+        return sum(a * b for a, b in w) / tw if tw else None
+
+    out = {
+        "kernels": sorted({str(k["kernel"]) for k in launches}), "launches": len(launches),
+        "duration_s": seconds, "fp32_flop": flops, "fp32_flop_per_s": flops / seconds if seconds else None,
+        "dram_bytes": dram, "dram_bytes_per_s": dram / seconds if seconds else None,
+        "l2_bytes": total("lts__t_bytes.sum"), "l1_bytes": total("l1tex__t_bytes.sum"),
+        "arithmetic_intensity_dram_flop_per_byte": flops / dram if dram else None,
+        "pct_of_peak": {
+            "sm_throughput": pct("sm__throughput.avg.pct_of_peak_sustained_elapsed"),
+            "fma_pipe": pct("sm__pipe_fma_cycles_active.avg.pct_of_peak_sustained_active"),
+            "dram": pct("dram__throughput.avg.pct_of_peak_sustained_elapsed"),
+            "l2": pct("lts__throughput.avg.pct_of_peak_sustained_elapsed"),
+            "l1": pct("l1tex__throughput.avg.pct_of_peak_sustained_active"),
+            "warps_active": pct("sm__warps_active.avg.pct_of_peak_sustained_active"),
+        },
+        "threads_per_warp_instruction": pct("smsp__thread_inst_executed_per_inst_executed.ratio"),
+    }
+    if timing:
+        out["timing"] = timing
+        if seconds and timing.get("node_tests_per_step"):
+            n = timing["node_tests_per_step"]
+            out["node_tests_per_s_profiled"] = n / seconds
+            out["fp32_flop_per_node_test"] = flops / n
+            out["dram_bytes_per_node_test"] = dram / n
+            out["l2_bytes_per_node_test"] = out["l2_bytes"] / n
+    return out
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--metrics", action="store_true", help="print the metric list for ncu's --metrics and stop")
+    p.add_argument("--device", default=None)
+    p.add_argument("--n", type=int, default=1_000_000)
+    p.add_argument("--kind", default="ellipsoid")
+    p.add_argument("--contact-model", default="node", choices=["node", "patch"])
+    p.add_argument("--settle", type=int, default=4000)
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--report", default=None, metavar="NCU_CSV", help="tabulate Nsight Compute's CSV output")
+    p.add_argument("--timing", default=None, metavar="JSON", help="the measuring run's JSON (with --report)")
+    p.add_argument("--out", default=None)
+    args = p.parse_args(argv)
+    if args.metrics:
+        print(",".join(METRICS))
+        return None
+    if args.report:
+        timing = json.load(open(args.timing)) if args.timing else None
+        result = report(args.report, timing)
+    else:
+        result = measure(args)
+    text = json.dumps(result, indent=1)
+    print(text)
+    if args.out:
+        path = args.out if args.out.endswith(".json") else os.path.join(args.out, "roofline.json")
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        with open(path, "w") as f:
+            f.write(text)
+    return result
+
+
+if __name__ == "__main__":
+    main()
