@@ -63,6 +63,54 @@ def test_stability_table_collects_the_figures_the_cases_record(tmp_path):
     assert "| `test_scene_far_from_the_origin" in (tmp_path / "stability_cpu.md").read_text()
 
 
+def test_stability_table_tabulates_a_junit_report_of_a_run_made_elsewhere(tmp_path):
+    """``--from-junit`` keeps the stability cases of a report that holds other modules' cases too (the GPU
+    batch runs test_stability.py beside test_restitution.py) with their outcomes and recorded figures."""
+    report = tmp_path / "junit.xml"
+    report.write_text(
+        '<?xml version="1.0"?><testsuites><testsuite name="pytest">'
+        '<testcase classname="tests.test_stability" name="test_a[cuda:0]" time="1.5">'
+        '<properties><property name="dt_s" value="2e-05"/></properties></testcase>'
+        '<testcase classname="tests.test_stability" name="test_b[cuda:0]" time="2">'
+        '<failure message="assert 1 &lt; 0">boom</failure></testcase>'
+        '<testcase classname="tests.test_restitution" name="test_c[cuda:0]" time="3"/>'
+        "</testsuite></testsuites>"
+    )
+    from benchmarks import stability_table
+
+    assert stability_table.main(["--from-junit", str(report), "--out", str(tmp_path)]) == 1  # a case failed
+    result = json.loads((tmp_path / "stability_cuda0.json").read_text())
+    rows = {r["test"]: r for r in result["rows"]}
+    assert set(rows) == {"test_a[cuda:0]", "test_b[cuda:0]"} and result["devices"] == ["cuda:0"]
+    assert rows["test_a[cuda:0]"]["outcome"] == "passed" and rows["test_a[cuda:0]"]["figures"]["dt_s"] == 2e-5
+    assert rows["test_b[cuda:0]"]["outcome"] == "failure"
+
+
+def test_roofline_report_counts_an_ffma_as_two_operations_and_reads_ncu_units(tmp_path):
+    """The roofline's FP32 and DRAM figures from Nsight Compute's CSV: units scaled, launches summed,
+    percentages weighted by each launch's duration, per node test from the timing run's count."""
+    head = '"ID","Kernel Name","Metric Name","Metric Unit","Metric Value"\n'
+    rows = [
+        ("0", "narrow_phase", "gpu__time_duration.sum", "msecond", "2"),
+        ("0", "narrow_phase", "smsp__sass_thread_inst_executed_op_ffma_pred_on.sum", "inst", "1,000,000"),
+        ("0", "narrow_phase", "smsp__sass_thread_inst_executed_op_fadd_pred_on.sum", "inst", "500,000"),
+        ("0", "narrow_phase", "dram__bytes_read.sum", "Mbyte", "3"),
+        ("0", "narrow_phase", "dram__throughput.avg.pct_of_peak_sustained_elapsed", "%", "30"),
+        ("1", "smooth", "gpu__time_duration.sum", "usecond", "2000"),
+        ("1", "smooth", "dram__bytes_write.sum", "Kbyte", "1000"),
+        ("1", "smooth", "dram__throughput.avg.pct_of_peak_sustained_elapsed", "%", "60"),
+    ]
+    csv_path = tmp_path / "ncu.csv"
+    csv_path.write_text("==PROF== Connected\n" + head + "".join(",".join(f'"{v}"' for v in r) + "\n" for r in rows))
+    from benchmarks.roofline import report
+
+    out = report(str(csv_path), {"node_tests_per_step": 1_000_000})
+    assert out["launches"] == 2 and abs(out["duration_s"] - 4e-3) < 1e-12
+    assert out["fp32_flop"] == 2.5e6 and abs(out["dram_bytes"] - 4e6) < 1e-3
+    assert abs(out["pct_of_peak"]["dram"] - 45.0) < 1e-9
+    assert abs(out["fp32_flop_per_node_test"] - 2.5) < 1e-12 and abs(out["node_tests_per_s_profiled"] - 2.5e8) < 1e-3
+
+
 def test_narrow_ab_runs_an_older_trees_kernel_beside_this_ones(tmp_path):
     """``benchmarks.narrow_ab`` loads the narrow phase of a tree laid out by ``make_old_tree.sh`` (here this
     commit's) against this tree's helpers and times both on one pack, in turns."""
