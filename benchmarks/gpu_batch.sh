@@ -4,7 +4,7 @@
 #   bash benchmarks/gpu_batch.sh PART [OLD_TREE] [A_TREE]
 # PART: first | physics | tests | tests-parallel | speed-new | speed-old | hopper | hopper-parallel | hopper-rolling |
 #       hopper-rolling-parallel | quick | seed0-parallel | drum | drum-step | mesh-walls | silo | batch |
-#       speed-baseline | roofline | equipment | clusters | patch | narrow-ab. tests-parallel stops each group after $TEST_TIMEOUT s (540). OLD_TREE: a folder holding an older sdfdem package
+#       speed-baseline | speed-core | roofline | equipment | clusters | patch | narrow-ab. tests-parallel stops each group after $TEST_TIMEOUT s (540). OLD_TREE: a folder holding an older sdfdem package
 # (its kernels/ and scenes/ inside it) and its benchmarks/, for the "old" rows of the comparison.
 # The device returns at most 8 files: a part writes into a staging folder that is packed into $OUT/PART.tgz
 # every 40 s and at the end, so a call cut off at its limit still brings back what had finished.
@@ -123,6 +123,16 @@ speed-baseline)  # issue 16's figures on the installed Warp: the suite, Warp's e
   timeout 240 python3 -m benchmarks run --device cuda --out "$out/suite" 2>&1 | tail -20
   timeout 150 python3 -m benchmarks.peers --device cuda --out "$out/peers" 2>&1 | tail -6
   ROOFLINE_TIMEOUT=185 bash "$0" roofline 2>&1 | tail -4 ;;
+speed-core)  # issue 16's figures in order of need when device time is short (a call cut off keeps what finished):
+  # the full hopper's step (both samples), the dense 1e6 probe with its roofline, Warp's example_dem, the suite
+  for sample in spheres ellipsoids; do
+    timeout 90 python3 -m benchmarks.hopper_profile --device cuda --sample $sample \
+      --out "$out/hopper_profile_${sample}_cuda.json" > "$out/hopper_profile_$sample.log" 2>&1
+  done
+  ROOFLINE_TIMEOUT=185 bash "$0" roofline
+  timeout 150 python3 -m benchmarks.peers --device cuda --out "$out/peers" > "$out/peers.log" 2>&1
+  timeout 300 python3 -m benchmarks run --device cuda --out "$out/suite" > "$out/suite.log" 2>&1
+  tail -n 3 "$out"/*.log ;;
 roofline)  # the dense probe (1e6 ellipsoids, 162 nodes, settled 6000 steps, 300 timed) and Nsight Compute's counters
   # of one narrow stage of it (only that stage is profiled; the timed steps run outside the profiler's range)
   ncu=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | tail -1)
