@@ -184,12 +184,12 @@ patch)  # the patch model on CUDA (its wall kernel's split cells and smooth offs
     2>&1 | tail -6
   timeout 120 python3 -m benchmarks.contact_model_cost --device cuda --n 1000 100000 --splits 1,3 \
     --out "$out/contact_model_cost_cuda.jsonl" 2>&1 | tail -8 ;;
-first)  # the first call on a fresh machine (up to 480 s): the CUDA tests in four groups (each capped at
+first)  # the first call on a fresh machine (up to 600 s): the CUDA tests in four groups (each capped at
   # $TEST_TIMEOUT, 250 s here) and, beside them, the patch model's impacts, rebounds and box stack, and the
   # physics runs that no timing is read from: the drum at 10,060 spheres over rotation speed and the full-size
-  # silo over orifice sizes (spheres, ellipsoids), each capped at $PHYSICS_TIMEOUT (430 s)
+  # silo over orifice sizes (spheres, ellipsoids), each capped at $PHYSICS_TIMEOUT (420 s); then the hopper step
   TEST_TIMEOUT=${TEST_TIMEOUT:-250} bash "$0" tests-parallel > "$out/tests_parallel.log" 2>&1 & tp=$!
-  PHYSICS_TIMEOUT=${PHYSICS_TIMEOUT:-430} bash "$0" physics > "$out/physics.log" 2>&1 & ph=$!
+  PHYSICS_TIMEOUT=${PHYSICS_TIMEOUT:-420} bash "$0" physics > "$out/physics.log" 2>&1 & ph=$!
   sleep 20  # the tests' installs and first compiles start first
   timeout 180 python3 -m benchmarks.accuracy --device cuda --models patch --levels 2,3,4 --seeds 2 --out "$out" \
     > "$out/accuracy.log" 2>&1
@@ -198,6 +198,11 @@ first)  # the first call on a fresh machine (up to 480 s): the CUDA tests in fou
   timeout 60 python3 -m benchmarks.box_stack --device cuda --models patch --label crease-untilt --out "$out" \
     > "$out/box_stack.log" 2>&1
   wait $tp $ph
+  # then, alone on the GPU, the full hopper's step (both samples; speed-core repeats it first when it runs)
+  for sample in spheres ellipsoids; do
+    timeout 70 python3 -m benchmarks.hopper_profile --device cuda --sample $sample \
+      --out "$out/hopper_profile_${sample}_cuda.json" > "$out/hopper_profile_$sample.log" 2>&1
+  done
   cat "$out/gpu.txt"
   tail -n 5 "$out"/*.log ;;
 physics)  # the drum (0.3 m, 10,060 spheres of r 2.5 mm, 162 nodes) at 15, 25, 40, 60 rpm (Fr 0.04 .. 0.60) and
