@@ -184,20 +184,22 @@ patch)  # the patch model on CUDA (its wall kernel's split cells and smooth offs
     2>&1 | tail -6
   timeout 120 python3 -m benchmarks.contact_model_cost --device cuda --n 1000 100000 --splits 1,3 \
     --out "$out/contact_model_cost_cuda.jsonl" 2>&1 | tail -8 ;;
-first)  # the first call on a fresh machine (up to 600 s): the CUDA tests in four groups (each capped at
-  # $TEST_TIMEOUT, 250 s here) and, beside them, the patch model's impacts, rebounds and box stack, and the
-  # physics runs that no timing is read from: the drum at 10,060 spheres over rotation speed and the full-size
-  # silo over orifice sizes (spheres, ellipsoids), each capped at $PHYSICS_TIMEOUT (420 s); then the hopper step
-  TEST_TIMEOUT=${TEST_TIMEOUT:-250} bash "$0" tests-parallel > "$out/tests_parallel.log" 2>&1 & tp=$!
-  PHYSICS_TIMEOUT=${PHYSICS_TIMEOUT:-420} bash "$0" physics > "$out/physics.log" 2>&1 & ph=$!
-  sleep 20  # the tests' installs and first compiles start first
-  timeout 180 python3 -m benchmarks.accuracy --device cuda --models patch --levels 2,3,4 --seeds 2 --out "$out" \
-    > "$out/accuracy.log" 2>&1
-  timeout 70 python3 -m benchmarks.restitution --device cuda --models patch --dampings pair --levels 2,3 --out "$out" \
-    > "$out/restitution.log" 2>&1
-  timeout 60 python3 -m benchmarks.box_stack --device cuda --models patch --label crease-untilt --out "$out" \
-    > "$out/box_stack.log" 2>&1
-  wait $tp $ph
+first)  # the first call on a fresh machine, sized by $FIRST_BUDGET (its seconds, 590 unless told): the CUDA tests in
+  # four groups and, beside them, the patch model's impacts, rebounds and box stack, and the physics runs that no
+  # timing is read from (the drum at 10,060 spheres over rotation speed, the full-size silo over orifice sizes),
+  # each capped at the budget less 165 s (the tests at 250 s at most); then, alone, the full hopper's step
+  par=$(( ${FIRST_BUDGET:-590} - 165 )); [ $par -gt 60 ] || par=60
+  TEST_TIMEOUT=$(( par < 250 ? par : 250 )) bash "$0" tests-parallel > "$out/tests_parallel.log" 2>&1 & tp=$!
+  PHYSICS_TIMEOUT=$par bash "$0" physics > "$out/physics.log" 2>&1 & ph=$!
+  # the patch sequence in one group that timeout stops whole (timeout signals its process group)
+  timeout $par bash -c 'sleep 20  # the tests compile first
+    timeout 180 python3 -m benchmarks.accuracy --device cuda --models patch --levels 2,3,4 --seeds 2 --out "$1" \
+      > "$1/accuracy.log" 2>&1
+    timeout 70 python3 -m benchmarks.restitution --device cuda --models patch --dampings pair --levels 2,3 \
+      --out "$1" > "$1/restitution.log" 2>&1
+    timeout 60 python3 -m benchmarks.box_stack --device cuda --models patch --label crease-untilt --out "$1" \
+      > "$1/box_stack.log" 2>&1' _ "$out" & pp=$!
+  wait $tp $ph $pp
   # then, alone on the GPU, the full hopper's step (both samples; speed-core repeats it first when it runs)
   for sample in spheres ellipsoids; do
     timeout 70 python3 -m benchmarks.hopper_profile --device cuda --sample $sample \
