@@ -105,7 +105,7 @@ hopper-rolling-parallel)  # the three soybean runs of "hopper-rolling", all at o
   wait
   tail -n 2 "$runs"/*.log ;;
 drum)  # a 0.3 m drum of 10,060 spheres (r 2.5 mm, 162 nodes) over rotation speed, Fr 4e-3 .. 0.27, at once; then
-  # the step of a box of planes holding as many spheres (the suite's pack), alone on the GPU
+  # its step beside a box of planes holding as many spheres (drum-step), alone on the GPU
   runs="$out/runs"; mkdir -p "$runs"
   for rpm in 5 10 20 40; do
     timeout 500 python3 -m sdfdem.app.cli run drum --device cuda --quiet --diameter 0.3 --length 0.05 --fill 0.3 \
@@ -114,9 +114,7 @@ drum)  # a 0.3 m drum of 10,060 spheres (r 2.5 mm, 162 nodes) over rotation spee
   done
   wait
   tail -n 2 "$runs"/*.log
-  python3 -c "import json; from benchmarks.suite import measure; from benchmarks.workloads import granular_pack; \
-r = measure(lambda d: granular_pack(10060, 'sphere', size=0.005, spacing=1.001, jitter=0.0), 'cuda'); \
-json.dump(r, open('$runs/box_10060_cuda.json', 'w'), indent=1)" ;;
+  bash "$0" drum-step ;;
 speed-baseline)  # issue 16's figures on the installed Warp: the suite, Warp's example_dem at 1e3..1e6, the dense probe
   # with the narrow stage's hardware counters (roofline);
   # each capped so the three fit one call, each writing under $OUT as it goes (a capped suite keeps its finished rows)
