@@ -3,11 +3,13 @@
 # the paper's full-size hopper under the spring law. Results go under $OUT (the device tool's folder).
 #   bash benchmarks/gpu_batch.sh PART [OLD_TREE] [A_TREE]
 # PART: first | physics | tests | tests-parallel | speed-new | speed-old | hopper | hopper-parallel | hopper-rolling |
-#       hopper-rolling-parallel | quick | seed0-parallel | drum | drum-step | mesh-walls | silo | batch |
-#       speed-baseline | speed-core | roofline | equipment | clusters | patch | narrow-ab. tests-parallel stops each group after $TEST_TIMEOUT s (540). OLD_TREE: a folder holding an older sdfdem package
-# (its kernels/ and scenes/ inside it) and its benchmarks/, for the "old" rows of the comparison.
-# The device returns at most 8 files: a part writes into a staging folder that is packed into $OUT/PART.tgz
-# every 40 s and at the end, so a call cut off at its limit still brings back what had finished.
+#       hopper-rolling-parallel | quick | seed0-parallel | drum-step | mesh-walls | silo | batch |
+#       speed-baseline | hopper-step | roofline | equipment | clusters | patch | narrow-ab.
+# tests-parallel stops each group after $TEST_TIMEOUT s (540). OLD_TREE: a folder holding an older sdfdem
+# package (its kernels/ and scenes/ inside it) and its benchmarks/, for the "old" rows of the comparison.
+# The device returns at most 8 files: a part writes into a staging folder under /tmp (left there: the device
+# machine is discarded after the session) that is packed into $OUT/PART.tgz every 40 s and at the end, so a
+# call cut off at its limit still brings back what had finished.
 set -uo pipefail
 part=$1; old=${2:-}
 export PYTHONUNBUFFERED=1
@@ -104,33 +106,19 @@ hopper-rolling-parallel)  # the three soybean runs of "hopper-rolling", all at o
   done
   wait
   tail -n 2 "$runs"/*.log ;;
-drum)  # a 0.3 m drum of 10,060 spheres (r 2.5 mm, 162 nodes) over rotation speed, Fr 4e-3 .. 0.27, at once; then
-  # its step beside a box of planes holding as many spheres (drum-step), alone on the GPU
-  runs="$out/runs"; mkdir -p "$runs"
-  for rpm in 5 10 20 40; do
-    timeout 500 python3 -m sdfdem.app.cli run drum --device cuda --quiet --diameter 0.3 --length 0.05 --fill 0.3 \
-      --rpm $rpm --revolutions 1 --json "$runs/drum_rpm${rpm}_cuda.json" --png "$runs/drum_rpm${rpm}_cuda.png" \
-      > "$runs/drum_rpm${rpm}.log" 2>&1 &
-  done
-  wait
-  tail -n 2 "$runs"/*.log
-  bash "$0" drum-step ;;
-speed-baseline)  # issue 16's figures on the installed Warp: the suite, Warp's example_dem at 1e3..1e6, the dense probe
-  # with the narrow stage's hardware counters (roofline);
-  # each capped so the three fit one call, each writing under $OUT as it goes (a capped suite keeps its finished rows)
-  timeout 240 python3 -m benchmarks run --device cuda --out "$out/suite" 2>&1 | tail -20
-  timeout 150 python3 -m benchmarks.peers --device cuda --out "$out/peers" 2>&1 | tail -6
-  ROOFLINE_TIMEOUT=185 bash "$0" roofline 2>&1 | tail -4 ;;
-speed-core)  # issue 16's figures in order of need when device time is short (a call cut off keeps what finished):
-  # the full hopper's step (both samples), the dense 1e6 probe with its roofline, Warp's example_dem, the suite
-  for sample in spheres ellipsoids; do
-    timeout 90 python3 -m benchmarks.hopper_profile --device cuda --sample $sample \
-      --out "$out/hopper_profile_${sample}_cuda.json" > "$out/hopper_profile_$sample.log" 2>&1
-  done
+speed-baseline)  # issue 16's figures on the installed Warp, in order of need (a call cut off keeps what finished):
+  # the full hopper's step (both samples), the dense 1e6 probe with its roofline, Warp's example_dem at 1e3..1e6,
+  # the suite
+  bash "$0" hopper-step
   ROOFLINE_TIMEOUT=185 bash "$0" roofline
   timeout 150 python3 -m benchmarks.peers --device cuda --out "$out/peers" > "$out/peers.log" 2>&1
   timeout 300 python3 -m benchmarks run --device cuda --out "$out/suite" > "$out/suite.log" 2>&1
   tail -n 3 "$out"/*.log ;;
+hopper-step)  # the full hopper's step, both samples, stage by stage (benchmarks.hopper_profile), each capped at 70 s
+  for sample in spheres ellipsoids; do
+    timeout 70 python3 -m benchmarks.hopper_profile --device cuda --sample $sample \
+      --out "$out/hopper_profile_${sample}_cuda.json" > "$out/hopper_profile_$sample.log" 2>&1
+  done ;;
 roofline)  # the dense probe (1e6 ellipsoids, 162 nodes, settled 6000 steps, 300 timed) and Nsight Compute's counters
   # of one narrow stage of it (only that stage is profiled; the timed steps run outside the profiler's range)
   ncu=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | tail -1)
@@ -198,11 +186,7 @@ first)  # the first call on a fresh machine, sized by $FIRST_BUDGET (its seconds
     timeout 60 python3 -m benchmarks.box_stack --device cuda --models patch --label crease-untilt --out "$1" \
       > "$1/box_stack.log" 2>&1' _ "$out" & pp=$!
   wait $tp $ph $pp
-  # then, alone on the GPU, the full hopper's step (both samples; speed-core repeats it first when it runs)
-  for sample in spheres ellipsoids; do
-    timeout 70 python3 -m benchmarks.hopper_profile --device cuda --sample $sample \
-      --out "$out/hopper_profile_${sample}_cuda.json" > "$out/hopper_profile_$sample.log" 2>&1
-  done
+  bash "$0" hopper-step  # then, alone on the GPU, the full hopper's step (speed-baseline repeats it first)
   cat "$out/gpu.txt"
   tail -n 5 "$out"/*.log ;;
 physics)  # the drum (0.3 m, 10,060 spheres of r 2.5 mm, 162 nodes) at 15, 25, 40, 60 rpm (Fr 0.04 .. 0.60) and

@@ -17,8 +17,9 @@ from sdfdem.devices import quiet_warp
 from .workloads import granular_pack
 
 
-def measure(n, kind, device, settle, steps, dt=5e-5):
-    sim = granular_pack(n, kind).build(device, dt=dt, features=Features(contact_model="node"))  # the paper's rule
+def settled_pack(n, kind, device, settle, steps, dt=5e-5, contact_model="node"):
+    """The granular pack settled ``settle`` steps, then ``steps`` steps timed: the simulator and its figures."""
+    sim = granular_pack(n, kind).build(device, dt=dt, features=Features(contact_model=contact_model))
     t0 = time.perf_counter()
     sim.step(settle)  # compiles, captures, and lets the pack form
     wp.synchronize_device(sim.device)
@@ -31,9 +32,14 @@ def measure(n, kind, device, settle, steps, dt=5e-5):
     contacts = sim.contact_count()
     if pairs == 0:
         raise RuntimeError("workload produced no candidate pairs: nothing was measured")
-    return {"n": n, "kind": kind, "device": sim.device.name, "steps": steps, "run_s": run_s, "settle_s": settle_s,
-            "steps_per_s": steps / run_s, "particle_steps_per_s": n * steps / run_s, "pairs": pairs,
-            "contacts": contacts, "node_tests_per_step": 2 * pairs * sim.model.max_nodes}
+    return sim, {"n": n, "kind": kind, "device": sim.device.name, "steps": steps, "run_s": run_s,
+                 "settle_s": settle_s, "steps_per_s": steps / run_s, "particle_steps_per_s": n * steps / run_s,
+                 "pairs": pairs, "contacts": contacts, "node_tests_per_step": 2 * pairs * sim.model.max_nodes}
+
+
+def measure(n, kind, device, settle, steps, dt=5e-5):
+    """The pack's figures under the paper's rule."""
+    return settled_pack(n, kind, device, settle, steps, dt)[1]
 
 
 def main(argv=None):

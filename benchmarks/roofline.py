@@ -26,7 +26,6 @@ import csv
 import ctypes
 import json
 import os
-import time
 
 #: Nsight Compute metrics read: duration, FP32 instruction counts (an FFMA is two operations), bytes at
 #: DRAM, L2 and L1, each unit's throughput as a percentage of its peak, occupancy and SIMT efficiency.
@@ -52,27 +51,13 @@ METRICS = (
 def measure(args) -> dict:
     import warp as wp
 
-    from sdfdem import Features
     from sdfdem.devices import quiet_warp
 
-    from .workloads import granular_pack
+    from .probe import settled_pack
 
     quiet_warp()
-    sim = granular_pack(args.n, args.kind).build(
-        args.device, dt=5e-5, features=Features(contact_model=args.contact_model)
-    )
-    t0 = time.perf_counter()
-    sim.step(args.settle)  # compiles, captures, and lets the pack form
-    wp.synchronize_device(sim.device)
-    settle_s = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    sim.step(args.steps)
-    wp.synchronize_device(sim.device)
-    step_s = (time.perf_counter() - t1) / args.steps
+    sim, row = settled_pack(args.n, args.kind, args.device, args.settle, args.steps, contact_model=args.contact_model)
     stages = sim.time_stages(max(1, args.steps // 10))
-    pairs, contacts = sim.pair_count(), sim.contact_count()
-    node_tests = 2 * pairs * sim.model.max_nodes  # every node of both bodies of every candidate pair
-
     profiler = _cuda_profiler() if sim.device.is_cuda else None
     profiled = []
 
@@ -88,20 +73,12 @@ def measure(args) -> dict:
             profiler.cuProfilerStop()
             profiled.append(name)
 
-    graph, sim.use_graph = sim.use_graph, False
-    sim.pipeline.hook = around_narrow
-    try:
-        sim.step(1)
-    finally:
-        sim.use_graph, sim.pipeline.hook = graph, None
+    sim.step_eagerly(1, around_narrow)  # the one step Nsight Compute sees (--profile-from-start off)
     narrow_s = stages.get("narrow_phase")
     return {
-        "n": args.n, "kind": args.kind, "contact_model": args.contact_model, "device": sim.device.name,
-        "warp": wp.config.version, "settle_steps": args.settle, "settle_s": settle_s, "steps": args.steps,
-        "step_s": step_s, "steps_per_s": 1.0 / step_s, "particle_steps_per_s": args.n / step_s,
-        "stage_s": stages, "pairs": pairs, "contacts": contacts, "nodes_per_shape": sim.model.max_nodes,
-        "node_tests_per_step": node_tests,
-        "node_tests_per_s_eager": node_tests / narrow_s if narrow_s else None,
+        **row, "contact_model": args.contact_model, "warp": wp.config.version, "settle_steps": args.settle,
+        "step_s": row["run_s"] / args.steps, "stage_s": stages, "nodes_per_shape": sim.model.max_nodes,
+        "node_tests_per_s_eager": row["node_tests_per_step"] / narrow_s if narrow_s else None,
         "profiled_stage": profiled[0] if profiled else None,
     }
 
@@ -115,22 +92,15 @@ def _cuda_profiler():
 
 
 def read_ncu_csv(path: str) -> list[dict]:
-    """Nsight Compute's ``--csv`` output (``--page details`` or raw): one dict per kernel launch,
-    metric name -> value in the unit ncu printed (the unit kept beside it)."""
+    """Nsight Compute's ``--csv`` details page (one row per launch and metric): one dict per kernel launch,
+    metric name -> value in the unit ncu printed (the units under ``"units"``)."""
     with open(path) as f:
         lines = [ln for ln in f if ln.startswith('"')]  # ncu's own log lines ("==PROF==") are not CSV
-    rows = list(csv.DictReader(lines))
     launches: dict[str, dict] = {}
-    for r in rows:
-        if "Metric Name" in r:  # the details page: one row per (launch, metric)
-            k = launches.setdefault(r["ID"], {"kernel": r.get("Kernel Name"), "units": {}})
-            k[r["Metric Name"]] = _number(r["Metric Value"])
-            k["units"][r["Metric Name"]] = r.get("Metric Unit", "")
-        else:  # the raw page: one row per launch, one column per metric (the first data row holds units)
-            if r.get("ID") in ("", None):
-                continue
-            launches[r["ID"]] = {"kernel": r.get("Kernel Name"), "units": {},
-                                 **{m: _number(r[m]) for m in METRICS if m in r}}
+    for r in csv.DictReader(lines):
+        k = launches.setdefault(r["ID"], {"kernel": r.get("Kernel Name"), "units": {}})
+        k[r["Metric Name"]] = _number(r["Metric Value"])
+        k["units"][r["Metric Name"]] = r.get("Metric Unit", "")
     return list(launches.values())
 
 

@@ -223,13 +223,19 @@ class Simulator:
             wp.synchronize_device(dev)
             totals[name] = totals.get(name, 0.0) + time.perf_counter() - t
 
+        self.step_eagerly(steps, timed)
+        return {k: v / steps for k, v in totals.items()}
+
+    def step_eagerly(self, steps: int, hook=None) -> None:
+        """Run ``steps`` steps without the captured graph, with ``hook(stage_name)`` (a context manager) around
+        each stage's launches (keys from :data:`STAGES`); the steps advance the run and are checked as
+        :meth:`step` checks them."""
         graph, self.use_graph = self.use_graph, False
-        self.pipeline.hook = timed
+        self.pipeline.hook = hook
         try:
             self.step(steps)
         finally:
             self.use_graph, self.pipeline.hook = graph, None
-        return {k: v / steps for k, v in totals.items()}
 
     # ------------------------------------------------------------------ checks
     def _init_health(self) -> None:
