@@ -4,7 +4,7 @@
 #   bash benchmarks/gpu_batch.sh PART [OLD_TREE] [A_TREE]
 # PART: first | physics | tests | tests-parallel | speed-new | speed-old | hopper | hopper-parallel | hopper-rolling |
 #       hopper-rolling-parallel | quick | seed0-parallel | drum-step | mesh-walls | silo | batch |
-#       speed-baseline | hopper-step | roofline | equipment | second | graph-check | walls-profile | clusters | patch | narrow-ab.
+#       speed-baseline | hopper-step | roofline | equipment | second | third | graph-check | walls-profile | clusters | patch | narrow-ab.
 # tests-parallel stops each group after $TEST_TIMEOUT s (540). OLD_TREE: a folder holding an older sdfdem
 # package (its kernels/ and scenes/ inside it) and its benchmarks/, for the "old" rows of the comparison.
 # The device returns at most 8 files: a part writes into a staging folder under /tmp (left there: the device
@@ -188,20 +188,25 @@ graph-check)  # does the step run as a captured graph here, and in which form; i
   grep -q "step captured: True" "$out/capture_probe.log" || \
     python3 -m benchmarks.capture_probe kernel sort hash_grid stages >> "$out/capture_probe.log" 2>&1
   grep -h "captured\|REFUSED\|warp " "$out/capture_probe.log" | cut -c1-300 ;;
-second)  # after "first" on the same machine, when less than speed-baseline and equipment together is left: the dense
-  # probe's roofline, Warp's example_dem, the wall and narrow stages' profiles at 1e6 spheres and their launch
-  # settings (benchmarks.launch_ab), batched worlds, inactive slots, the mesh-wall cost, the drum's step beside a
-  # box, the suite, each capped (in order of need; a call's limit keeps what finished)
-  ROOFLINE_TIMEOUT=150 bash "$0" roofline
+second)  # after "first" on the same machine (a call of 600 s): the dense probe's roofline, Warp's example_dem,
+  # batched worlds, inactive slots, the mesh-wall cost, the drum's step beside a box, each capped (in order of
+  # need; a call's limit keeps what finished)
+  ROOFLINE_TIMEOUT=140 bash "$0" roofline
   timeout 120 python3 -m benchmarks.peers --device cuda --out "$out/peers" > "$out/peers.log" 2>&1
-  PROFILE_TIMEOUT=90 timeout 200 bash "$0" walls-profile > "$out/walls_profile.log" 2>&1
-  timeout 240 python3 -m benchmarks.launch_ab --device cuda --out "$out/launch_ab_cuda.json" > "$out/launch_ab.log" 2>&1
-  timeout 150 python3 -m benchmarks.batch_throughput --device cuda --out "$out" > "$out/batch.log" 2>&1
-  timeout 60 python3 -m benchmarks.empty_slots --device cuda --out "$out/empty_slots_cuda.json" > "$out/empty_slots.log" 2>&1
-  timeout 60 python3 -m benchmarks.mesh_wall_cost --device cuda --out "$out/mesh_wall_cost_cuda.json" \
+  timeout 140 python3 -m benchmarks.batch_throughput --device cuda --out "$out" > "$out/batch.log" 2>&1
+  timeout 50 python3 -m benchmarks.empty_slots --device cuda --out "$out/empty_slots_cuda.json" > "$out/empty_slots.log" 2>&1
+  timeout 50 python3 -m benchmarks.mesh_wall_cost --device cuda --out "$out/mesh_wall_cost_cuda.json" \
     > "$out/mesh_wall_cost.log" 2>&1
-  timeout 80 bash "$0" drum-step > "$out/drum_step.log" 2>&1
-  timeout 300 python3 -m benchmarks run --device cuda --out "$out/suite" > "$out/suite.log" 2>&1
+  timeout 70 bash "$0" drum-step > "$out/drum_step.log" 2>&1
+  tail -n 3 "$out"/*.log ;;
+third)  # after "second": the suite, the narrow and wall stages' launch settings (benchmarks.launch_ab), the patch
+  # model's cost and split cells, the wall and narrow stages' profiles at 1e6 spheres, each capped
+  timeout 240 python3 -m benchmarks run --device cuda --out "$out/suite" > "$out/suite.log" 2>&1
+  timeout 150 python3 -m benchmarks.launch_ab --device cuda --out "$out/launch_ab_cuda.json" > "$out/launch_ab.log" 2>&1
+  timeout 90 python3 -m benchmarks.contact_model_cost --device cuda --n 1000 100000 --splits 1,3 \
+    --out "$out/contact_model_cost_cuda.jsonl" > "$out/contact_model_cost.log" 2>&1
+  timeout 90 python3 -m benchmarks.cell_split --device cuda --out "$out" > "$out/cell_split.log" 2>&1
+  PROFILE_TIMEOUT=80 timeout 170 bash "$0" walls-profile > "$out/walls_profile.log" 2>&1
   tail -n 3 "$out"/*.log ;;
 first)  # the first call on a fresh machine, sized by $FIRST_BUDGET (its seconds, 590 unless told): the CUDA tests in
   # four groups and, beside them, the patch model's impacts, rebounds and box stack, and the physics runs that no
@@ -227,9 +232,11 @@ first)  # the first call on a fresh machine, sized by $FIRST_BUDGET (its seconds
 physics)  # the drum (0.3 m, 10,060 spheres of r 2.5 mm, 162 nodes) at 15, 25, 40, 60 rpm (Fr 0.04 .. 0.60) and
   # the full-size silo's Beverloo sweep for spheres and ellipsoids, all at once (wall times here are shared)
   runs="$out/runs"; mkdir -p "$runs"
+  # (three quarters of a turn each, the last quarter steady; stopped by wall time, a run still analyses what it has)
   for rpm in 15 25 40 60; do
     timeout "${PHYSICS_TIMEOUT:-560}" python3 -m sdfdem.app.cli run drum --device cuda --quiet --diameter 0.3 \
-      --length 0.05 --fill 0.3 --rpm $rpm --revolutions 1 --json "$runs/drum_rpm${rpm}_cuda.json" \
+      --length 0.05 --fill 0.3 --rpm $rpm --revolutions 0.75 --max-wall-time $(( ${PHYSICS_TIMEOUT:-560} - 110 )) \
+      --json "$runs/drum_rpm${rpm}_cuda.json" \
       --png "$runs/drum_rpm${rpm}_cuda.png" > "$runs/drum_rpm${rpm}.log" 2>&1 &
   done
   for shape in sphere ellipsoid; do

@@ -167,3 +167,27 @@ def test_checkpoint_of_another_version_or_scene_is_refused(tmp_path, monkeypatch
         ck.restore_checkpoint(other, meta)
     assert json.loads(json.dumps(meta["meta"]))["step_count"] == 200
     assert os.path.exists(tmp_path / "ck.npz")
+
+
+def test_wall_time_limit_stops_at_a_sample_and_the_run_resumes_to_the_same_state(tmp_path):
+    """``max_wall_time`` (``--max-wall-time``) stops a run at its first sample past the limit, analyses what it
+    has, and its checkpoint resumes it to the state an unbroken run reaches."""
+    from sdfdem.app.runner import run_scene
+    from sdfdem.app.scene import option_defaults
+    from sdfdem.errors import InputError
+    from sdfdem.scenes import get_scene
+
+    scene = get_scene("collision")
+    whole = run_scene(scene, option_defaults(scene), device="cpu", steps=200, progress=False)
+    assert whole["stopped_at_wall_time"] is None
+    cut = run_scene(scene, option_defaults(scene), device="cpu", steps=200, progress=False, max_wall_time=1e-9,
+                    checkpoint_path=str(tmp_path / "cut.npz"))
+    stop = cut["stopped_at_wall_time"]
+    assert stop["of_steps"] == 200 and 0 < stop["step"] < 200 and cut["steps"] == stop["step"]
+    assert not ck.read_checkpoint(str(tmp_path / "cut.npz"))["meta"]["finished"]
+    resumed = run_scene(scene, None, device="cpu", resume=str(tmp_path / "cut.npz"), progress=False)
+    assert resumed["steps"] == 200 and resumed["stopped_at_wall_time"] is None
+    for key in ("final_positions", "final_orientations", "final_velocities", "final_angular_velocities"):
+        assert np.array_equal(whole["_arrays"][key], resumed["_arrays"][key]), key
+    with pytest.raises(InputError, match="max_wall_time"):
+        run_scene(scene, option_defaults(scene), device="cpu", steps=10, progress=False, max_wall_time=0.0)

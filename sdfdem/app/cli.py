@@ -13,7 +13,7 @@ from .scene import add_option_arguments, options_from_namespace
 #: The run options every scene shares (the rest of ``sdfdem run SCENE``'s arguments are the scene's).
 RUN_OPTIONS = ("device", "steps", "time", "json", "png", "quiet", "usd", "usd_every", "usd_interval", "usd_velocities",
                "checkpoint", "checkpoint_every", "checkpoint_interval", "resume", "deterministic", "paraview",
-               "paraview_every", "worlds")
+               "paraview_every", "worlds", "max_wall_time")
 
 
 def _count(text: str) -> int:
@@ -57,7 +57,7 @@ def _join_negative_values(argv: list[str], valued: set[str]) -> list[str]:
 #: Flags of ``sdfdem run`` (beside the scene's) that take a value.
 _RUN_VALUED = {"--device", "--steps", "--time", "--json", "--png", "--usd", "--usd-every", "--usd-interval",
                "--checkpoint", "--checkpoint-every", "--checkpoint-interval", "--resume", "--paraview",
-               "--paraview-every", "--worlds"}
+               "--paraview-every", "--worlds", "--max-wall-time"}
 
 
 def _run_parser(scene) -> tuple[argparse.ArgumentParser, set[str]]:
@@ -94,6 +94,9 @@ def _run_parser(scene) -> tuple[argparse.ArgumentParser, set[str]]:
     common.add_argument("--resume", default=None, metavar="CHECKPOINT",
                         help="continue the run saved in CHECKPOINT (its scene options, length and USD stage); "
                              "a finished run is extended only by --steps/--time beyond its end")
+    common.add_argument("--max-wall-time", type=_seconds, default=None, metavar="S",
+                        help="stop at the first sample after S seconds of stepping (wall time) and write what the "
+                             "run has (its JSON says where it stopped; with --checkpoint it can be resumed)")
     common.add_argument("--deterministic", action="store_true",
                         help="bit-identical CUDA runs (Warp deterministic atomics; the CPU always is)")
     common.add_argument("--dry-run", action="store_true",
@@ -115,6 +118,10 @@ def _summary_line(metrics: dict) -> str:
     keys = [k for k in ("kinetic_ratio", "max_depth_over_radius", "rotational_fraction_after", "retained")
             if k in metrics]
     extra = ", ".join(f"{k}={metrics[k]:.6g}" for k in keys)
+    stopped = metrics.get("stopped_at_wall_time")
+    if stopped:
+        extra = (extra + "; " if extra else "") + (f"stopped by --max-wall-time {stopped['max_wall_time_s']:g} s at "
+                                                   f"step {stopped['step']} of {stopped['of_steps']}")
     return (f"{metrics['scene']}: {metrics['steps']} steps of {metrics['dt']:g} s on {metrics['device_name']} "
             f"in {metrics['wall_time_s']:.2f} s ({metrics['steps_per_s']:.0f} steps/s){'; ' + extra if extra else ''}")
 
@@ -239,7 +246,8 @@ def main(argv: list[str] | None = None) -> int:
                             checkpoint_every_steps=run_opts["checkpoint_every"],
                             checkpoint_every_seconds=run_opts["checkpoint_interval"], resume=run_opts["resume"],
                             deterministic=run_opts["deterministic"], paraview_path=run_opts["paraview"],
-                            paraview_every_steps=run_opts["paraview_every"], worlds=run_opts["worlds"])
+                            paraview_every_steps=run_opts["paraview_every"], worlds=run_opts["worlds"],
+                            max_wall_time=run_opts["max_wall_time"])
         if metrics.get("nothing_to_do"):
             print(f"sdfdem: nothing to do: {metrics['nothing_to_do']}")
             return 0

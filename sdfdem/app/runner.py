@@ -68,7 +68,8 @@ def run_scene(scene: type[Scene], options=None, *, device=None, steps: int | Non
               usd_every_time: float | None = None, usd_velocities: bool = False, checkpoint_path: str | None = None,
               checkpoint_every_steps: int | None = None, checkpoint_every_seconds: float | None = None,
               resume: str | None = None, deterministic: bool = False, paraview_path: str | None = None,
-              paraview_every_steps: int | None = None, worlds: int = 1, world_options: list | None = None) -> dict:
+              paraview_every_steps: int | None = None, worlds: int = 1, world_options: list | None = None,
+              max_wall_time: float | None = None) -> dict:
     """Build (or resume) and run ``scene``; return its metrics (also written to ``json_path``).
 
     Args:
@@ -101,7 +102,12 @@ def run_scene(scene: type[Scene], options=None, *, device=None, steps: int | Non
         paraview_path: write the run for ParaView (a ``.pvd`` collection of VTK files, see
             :mod:`sdfdem.io.paraview`), one frame every ``paraview_every_steps`` steps (default: the
             scene's sample interval).
+        max_wall_time: stop at the first scene sample after this many seconds of stepping (wall time),
+            analyse and write what the run has; the metrics' ``stopped_at_wall_time`` then says at which
+            step of how many (a checkpoint written then resumes the run).
     """
+    if max_wall_time is not None and not (math.isfinite(max_wall_time) and max_wall_time > 0.0):
+        raise InputError(f"max_wall_time must be a positive number of seconds, got {max_wall_time!r}")
     dev = resolve_device(device)
     ckpt = None
     if resume:
@@ -225,6 +231,7 @@ def run_scene(scene: type[Scene], options=None, *, device=None, steps: int | Non
     last_checkpoint_wall = t1
     first_chunk_s = None
     next_sample = (done // interval + 1) * interval
+    wall_stop = None  # the step the wall-time limit stopped the run at
     try:
         if recorder is not None and ckpt is None:
             recorder.record()
@@ -255,6 +262,10 @@ def run_scene(scene: type[Scene], options=None, *, device=None, steps: int | Non
                     bar.update(done - bar.n)
                     bar.set_postfix_str(f"t={sim.time:.4g} s")
                 stop = stop_early and run.finished(sim)
+                if not stop and done < steps and max_wall_time is not None \
+                        and time.perf_counter() - t1 >= max_wall_time:
+                    wall_stop = done  # the run is not finished: its checkpoint resumes it
+                    break
             finished_run["done"] = stop or done >= steps  # recorded in the checkpoint written now
             if checkpoint_path:
                 due = checkpoint_every_steps and done % checkpoint_every_steps == 0
@@ -285,6 +296,8 @@ def run_scene(scene: type[Scene], options=None, *, device=None, steps: int | Non
         "first_chunk_s": first_chunk_s,
         "steps_per_s": (done - (ckpt["meta"]["step_count"] if ckpt else 0)) / run_s if run_s > 0 else None,
         "resumed_from": ckpt["path"] if ckpt else None,
+        "stopped_at_wall_time": None if wall_stop is None else {
+            "step": wall_stop, "of_steps": steps, "max_wall_time_s": float(max_wall_time)},
         "deterministic": bool(deterministic),
         "platform": platform_info(dev),
     }
