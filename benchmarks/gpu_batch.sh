@@ -199,13 +199,13 @@ second)  # after "first" on the same machine (a call of 600 s): the dense probe'
     > "$out/mesh_wall_cost.log" 2>&1
   timeout 70 bash "$0" drum-step > "$out/drum_step.log" 2>&1
   tail -n 3 "$out"/*.log ;;
-third)  # after "second": the suite, the narrow and wall stages' launch settings (benchmarks.launch_ab), the patch
-  # model's cost and split cells, the wall and narrow stages' profiles at 1e6 spheres, each capped
-  timeout 240 python3 -m benchmarks run --device cuda --out "$out/suite" > "$out/suite.log" 2>&1
-  timeout 150 python3 -m benchmarks.launch_ab --device cuda --out "$out/launch_ab_cuda.json" > "$out/launch_ab.log" 2>&1
+third)  # after "second": the patch model's cost and split cells, the suite, the narrow and wall stages' launch
+  # settings (benchmarks.launch_ab), the wall and narrow stages' profiles at 1e6 spheres, each capped
   timeout 90 python3 -m benchmarks.contact_model_cost --device cuda --n 1000 100000 --splits 1,3 \
     --out "$out/contact_model_cost_cuda.jsonl" > "$out/contact_model_cost.log" 2>&1
   timeout 90 python3 -m benchmarks.cell_split --device cuda --out "$out" > "$out/cell_split.log" 2>&1
+  timeout 240 python3 -m benchmarks run --device cuda --out "$out/suite" > "$out/suite.log" 2>&1
+  timeout 150 python3 -m benchmarks.launch_ab --device cuda --out "$out/launch_ab_cuda.json" > "$out/launch_ab.log" 2>&1
   PROFILE_TIMEOUT=80 timeout 170 bash "$0" walls-profile > "$out/walls_profile.log" 2>&1
   tail -n 3 "$out"/*.log ;;
 first)  # the first call on a fresh machine, sized by $FIRST_BUDGET (its seconds, 590 unless told): the CUDA tests in
