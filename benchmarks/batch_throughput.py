@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 
 import warp as wp
@@ -70,6 +71,8 @@ def main(argv=None) -> dict:
             r["throughput_over_one_at_a_time"] = r["runs_per_hour"] / one["runs_per_hour"] if one else None
         result = {"device": dev.alias, "device_name": dev.name, "platform": platform_info(dev),
                   "warp": wp.config.version, "sample": args.sample, "scale": args.scale, "steps": args.steps,
+                  "command": "python -m benchmarks.batch_throughput " + " ".join(argv if argv is not None else
+                                                                               sys.argv[1:]),
                   "rows": rows}
         os.makedirs(args.out, exist_ok=True)  # written after each K: a run cut short keeps what it measured
         with open(os.path.join(args.out, f"throughput_{dev.alias.split(':')[0]}.json"), "w") as f:

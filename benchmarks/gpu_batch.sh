@@ -214,6 +214,9 @@ first)  # the first call on a fresh machine, sized by $FIRST_BUDGET (its seconds
   # each capped at the budget less 225 s (the tests at 250 s at most), after a check of the captured step (60 s);
   # then, alone, the full hopper's step
   timeout 60 bash "$0" graph-check  # also compiles the step's kernels once for the groups below
+  # the checkpoint tests alone first, with their failures printed (the killed run's resume failed on CUDA once)
+  timeout 150 python3 -m pytest -q -p no:cacheprovider -rfE -k cuda tests/test_checkpoint.py \
+    > "$out/pytest_checkpoint_cuda.log" 2>&1
   par=$(( ${FIRST_BUDGET:-590} - 225 )); [ $par -gt 60 ] || par=60
   TEST_TIMEOUT=$(( par < 250 ? par : 250 )) bash "$0" tests-parallel > "$out/tests_parallel.log" 2>&1 & tp=$!
   PHYSICS_TIMEOUT=$par bash "$0" physics > "$out/physics.log" 2>&1 & ph=$!

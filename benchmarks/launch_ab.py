@@ -3,7 +3,8 @@
 The narrow phase holds 145 registers a thread (the node rule; 255 under the patch model) and the wall
 kernel 127 (165): both are limited to a few resident warps per SM (``benchmarks.kernel_registers``). This
 times the step and its stages with the settings as they are and with each lever alone: smaller narrow-phase
-blocks, and register caps (which the compiler meets by spilling to local memory).
+blocks, register caps (which the compiler meets by spilling to local memory), and the wall kernel without its
+list of the particles near a wall (a block for every particle, ``wall_blocks = 0``).
 
     python -m benchmarks.launch_ab --device cuda [--n 100000 1000000] [--contact-model node] [--out FILE.json]
 
@@ -20,6 +21,7 @@ import os
 #: (label, Pipeline settings) in the order they run.
 VARIANTS = (
     ("default", {}),
+    ("walls, a block per particle", {"wall_blocks": 0}),
     ("narrow blocks of 128", {"narrow_block": 128}),
     ("narrow blocks of 64", {"narrow_block": 64}),
     ("narrow <= 96 registers", {"narrow_max_registers": 96}),

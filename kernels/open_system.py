@@ -168,7 +168,7 @@ def remove_particles(model, state, control, contacts, pipe) -> None:
     pipe.launch(remove_kernel, dim=m.particle_count,
                 inputs=[m.outlet_count, m.outlet_lo, m.outlet_hi, m.outlet_world, m.particle_mass, m.particle_world,
                         s.active, s.position, s.velocity, s.angular_momentum, s.angular_velocity,
-                        m.wall_count if c.wall_spring.shape[0] == m.particle_count * m.wall_count > 0 else 0,
+                        m.wall_slots if c.wall_spring.shape[0] == m.particle_count * m.wall_slots > 0 else 0,
                         c.wall_spring, c.wall_rolling],
                 outputs=[c.outlet_removed, c.outlet_mass])
 

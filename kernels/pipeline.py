@@ -22,6 +22,9 @@ NODES_PER_ITEM_CUDA = 8
 #: Surface nodes per cluster: each shape's nodes are ordered in clusters of this many neighbours, and the
 #: narrow phase skips a cluster whose bounding sphere misses the other body's (a multiple of it per item).
 NODE_CLUSTER = 8
+#: Wall-kernel blocks per SM on CUDA when the particles near a wall are listed first (``Pipeline.wall_blocks``):
+#: about what stays resident at the kernel's 127-165 registers a thread in blocks of 32.
+WALL_BLOCKS_PER_SM = 16
 
 
 def register_cap(max_registers: int) -> dict:
@@ -68,6 +71,11 @@ class Pipeline:
     wall_max_registers: int = 0
     """The same for the wall kernel. These three are launch settings to measure (``benchmarks.launch_ab``),
     set before the first step; they change no result beyond the order of float atomics."""
+    wall_blocks: int = 0
+    """Blocks of the wall kernel: 0, one per particle; else the particles whose bounding sphere reaches a wall
+    are listed first (one thread each) and this many blocks share the list (CUDA outside deterministic mode,
+    where a block per particle far from every wall cost most of a 1e6-particle step). Set before the first
+    step; it changes no particle's force, only the order of the walls' float atomics."""
     hook: Callable[[str], contextlib.AbstractContextManager] | None = field(default=None)
     """Called with a stage name around each stage (see :meth:`stage`); None: no hook."""
 
@@ -83,9 +91,10 @@ class Pipeline:
         narrow = reduce = threads
         if deterministic:
             narrow, reduce = pair_slots * 2 * chunks, pair_slots
+        wall_blocks = 0 if dev.is_cpu or deterministic else int(dev.sm_count) * WALL_BLOCKS_PER_SM
         return cls(device=dev, dt=float(dt), deterministic=deterministic, threads=threads, nodes_per_item=per_item,
                    chunks=chunks, narrow_threads=narrow, reduce_threads=reduce,
-                   conditional_graphs=dev.is_cpu or wp.is_conditional_graph_supported())
+                   conditional_graphs=dev.is_cpu or wp.is_conditional_graph_supported(), wall_blocks=wall_blocks)
 
     def launch(self, kernel, dim: int, inputs, outputs=(), block_dim: int = 0, threads_per_block: int = 0) -> None:
         """Launch on the pipeline's device; ``block_dim`` > 0: a tiled launch of ``dim`` blocks; else ``dim``

@@ -34,6 +34,12 @@ into a particle between its nodes by up to about the node spacing before a node 
 
 Why a block per particle: a hopper has ~1600 particles of 162 nodes; one thread per particle left
 the GPU nearly empty and made the walls the slowest stage of its step (``benchmarks.hopper_profile``).
+Why a list first: at 1e6 particles a block per particle, most of them far from every wall, cost 80 % of
+a gas's step on an H200. With more particles than ``Pipeline.wall_blocks`` (CUDA outside deterministic
+mode), :func:`make_wall_candidates_kernel` lists, one thread a particle, those whose bounding sphere
+reaches a wall (clearing the others' wall history), and that many blocks share the list. A particle of a
+batch visits only its own world's walls (``Model.world_wall_first`` .. ``world_wall_end``), and keeps
+history with ``Model.wall_slots`` walls, not with every wall of the batch.
 
 Launch: :func:`wall_contacts` (zeroes the wall reactions and torques, then adds the walls' forces
 to the particles' force and torque, which the pair reduction has set).
@@ -437,10 +443,102 @@ def make_add_point(features):
 
 
 @functools.cache
+def make_wall_candidates_kernel(boxes: bool, meshes: bool, spring: bool, patch: bool, scaled: bool,
+                                open_system: bool, worlds: bool):
+    """One thread per particle: list the particle (``candidate_out``, counted in ``candidate_count_out``) when its
+    bounding sphere reaches an active wall of its world, by the tests the wall kernel skips a wall with; else clear
+    its wall history (spring law), as the wall kernel clears the history of a wall it skips. The wall kernel then
+    gives blocks only to the listed particles (``Pipeline.wall_blocks``)."""
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def wall_candidates(
+        # Model:
+        particle_shape: wp.array(dtype=int),
+        particle_radius: wp.array(dtype=float),
+        particle_scale: wp.array(dtype=float),
+        shape_cell_reach: wp.array(dtype=float),
+        particle_world: wp.array(dtype=int),
+        wall_world: wp.array(dtype=int),
+        world_wall_first: wp.array(dtype=int),
+        world_wall_end: wp.array(dtype=int),
+        wall_slots: int,
+        wall_count: int,
+        wall_kind: wp.array(dtype=int),
+        wall_half_extent: wp.array(dtype=wp.vec3),
+        wall_mesh: wp.array(dtype=wp.uint64),
+        wall_half_thickness: wp.array(dtype=float),
+        # Control:
+        wall_active: wp.array(dtype=int),
+        wall_position: wp.array(dtype=wp.vec3d),
+        wall_orientation: wp.array(dtype=wp.quat),
+        wall_normal: wp.array(dtype=wp.vec3),
+        # Data in:
+        particle_active_in: wp.array(dtype=int),
+        particle_position_in: wp.array(dtype=wp.vec3d),
+        # Data in/out (spring law):
+        wall_spring: wp.array(dtype=wp.vec3),
+        wall_rolling: wp.array(dtype=wp.vec3),
+        # Out:
+        candidate_out: wp.array(dtype=int),
+        candidate_count_out: wp.array(dtype=int),
+    ):
+        i = wp.tid()
+        if wp.static(open_system):
+            if particle_active_in[i] == 0:  # an empty slot's history was cleared when it was emptied
+                return
+        x = particle_position_in[i]
+        reach_i = particle_radius[i]
+        if wp.static(patch):
+            s_i = float(1.0)
+            if wp.static(scaled):
+                s_i = particle_scale[i]
+            reach_i = reach_i + s_i * shape_cell_reach[particle_shape[i]]
+        w_first = int(0)
+        w_end = wall_count
+        if wp.static(worlds):
+            w_first = world_wall_first[particle_world[i]]
+            w_end = world_wall_end[particle_world[i]]
+        near = int(0)
+        for w in range(w_first, w_end):
+            if near == 1:
+                break
+            if wall_active[w] == 0:
+                continue
+            if wp.static(worlds):
+                if wall_world[w] != particle_world[i]:
+                    continue
+            kind = wall_kind[w]
+            centre_rel = wp.vec3(x - wall_position[w])
+            if kind == WALL_PLANE:
+                if wp.dot(centre_rel, wall_normal[w]) < reach_i:
+                    near = 1
+            if wp.static(boxes):
+                if kind == WALL_BOX:
+                    if box_distance(centre_rel, wall_orientation[w], wall_half_extent[w]) < reach_i:
+                        near = 1
+            if wp.static(meshes):
+                if kind == WALL_MESH:
+                    c_local = wp.quat_rotate_inv(wall_orientation[w], centre_rel)
+                    if mesh_side(wall_mesh[w], c_local, reach_i + wall_half_thickness[w]) != 0.0:
+                        near = 1
+        if near == 1:
+            candidate_out[wp.atomic_add(candidate_count_out, 0, 1)] = i
+            return
+        if wp.static(spring):  # no wall near: no history is kept with any (written only where some is left)
+            for w in range(w_first, w_end):
+                history = i * wall_slots + w - w_first
+                if wp.length_sq(wall_spring[history]) > 0.0 or wp.length_sq(wall_rolling[history]) > 0.0:
+                    wall_spring[history] = wp.vec3(0.0)
+                    wall_rolling[history] = wp.vec3(0.0)
+
+    return wall_candidates
+
+
+@functools.cache
 def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving: bool = False,
                              deterministic: bool = False, records_per_thread: int = 0, scaled: bool = False,
                              open_system: bool = False, worlds: bool = False, clustered: bool = False,
-                             max_registers: int = 0):
+                             max_registers: int = 0, listed: bool = False):
     """Tiled kernel, one block per particle: contacts of the particle's nodes with every wall near
     it (and of mesh walls' nodes with the particle's SDF), each wall's contact points averaged or
     summed (eq. 20) and added to the particle's force and torque. Lane ``l`` of the block takes nodes
@@ -453,7 +551,9 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
     ``open_system``: inactive slots (``State.active`` 0) touch no wall; ``worlds``: a wall touches only
     the particles of its own world (``sdfdem.batch``); ``clustered`` (the CPU, one lane): a cluster of the
     particle's nodes (``NODE_CLUSTER`` neighbours, see the narrow phase) whose bounding sphere is clear of a
-    plane or a box is skipped with one test.
+    plane or a box is skipped with one test; ``listed``: the blocks take the particles of ``wall_candidate``
+    (:func:`make_wall_candidates_kernel`), ``block_count`` of them sharing the list, instead of block i taking
+    particle i.
     ``records_per_thread``: Warp's deterministic-mode bound on atomic updates per thread (lane 0's
     updates per wall touched)."""
     f = features
@@ -524,6 +624,9 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
         particle_scale: wp.array(dtype=float),
         particle_world: wp.array(dtype=int),
         wall_world: wp.array(dtype=int),
+        world_wall_first: wp.array(dtype=int),
+        world_wall_end: wp.array(dtype=int),
+        wall_slots: int,
         material_count: int,
         material_pair_e_star: wp.array(dtype=float),
         material_pair_damping: wp.array(dtype=float),
@@ -560,6 +663,9 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
         particle_orientation_in: wp.array(dtype=wp.quatd),
         particle_velocity_in: wp.array(dtype=wp.vec3),
         particle_angular_velocity_in: wp.array(dtype=wp.vec3),
+        wall_candidate: wp.array(dtype=int),
+        wall_candidate_count: wp.array(dtype=int),
+        block_count: int,
         # Data in/out (history, spring law; read and written by lane 0 alone):
         wall_spring: wp.array(dtype=wp.vec3),
         wall_rolling: wp.array(dtype=wp.vec3),
@@ -572,373 +678,410 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
         max_depth_out: wp.array(dtype=float),
         reversed_out: wp.array(dtype=int),
     ):
-        i, lane = wp.tid()
+        block, lane = wp.tid()
         lanes = wp.block_dim()
-        alive = int(1)
-        if wp.static(open_system):
-            alive = particle_active_in[i]
-            if alive == 0:  # an empty slot costs one load (its wall history was cleared when it was emptied)
-                return
-        x = particle_position_in[i]
-        r = particle_radius[i]
-        shape = particle_shape[i]
-        first = shape_node_start[shape]
-        nodes = shape_node_count[shape]
-        q = wp.quat(particle_orientation_in[i])
-        v_i = particle_velocity_in[i]
-        w_i = particle_angular_velocity_in[i]
-        m_i = particle_mass[i]
-        s_i = float(1.0)
-        if wp.static(scaled):
-            s_i = particle_scale[i]
-        force_total = wp.vec3(0.0)
-        torque_total = wp.vec3(0.0)
-        reach_i = r  # how far from the centre a node's cell may touch a wall
-        cell_reach = float(0.0)  # ... beyond the particle's bounding sphere (body frame, unscaled)
-        if wp.static(patch):
-            cell_reach = shape_cell_reach[shape]
-            reach_i = r + s_i * cell_reach
-        for w in range(wall_count):
-            spring_old = wp.vec3(0.0)
-            rolling_old = wp.vec3(0.0)
-            if wp.static(spring):  # lane 0 takes the history and clears it; a touching wall writes it back
-                if lane == 0:
-                    spring_old = wall_spring[i * wall_count + w]
-                    wall_spring[i * wall_count + w] = wp.vec3(0.0)
-                    rolling_old = wall_rolling[i * wall_count + w]
-                    wall_rolling[i * wall_count + w] = wp.vec3(0.0)
-            if wall_active[w] == 0 or alive == 0:
-                continue
+        # the particles this block takes: particle `block`, or every block_count-th entry of the list from `block`
+        taken = block + 1
+        if wp.static(listed):
+            taken = wall_candidate_count[0]
+        b = block
+        while b < taken:
+            i = b
+            if wp.static(listed):
+                i = wall_candidate[b]
+            b = b + block_count
+            alive = int(1)
+            if wp.static(open_system):
+                alive = particle_active_in[i]
+                if alive == 0:  # an empty slot costs one load (its wall history was cleared when it was emptied)
+                    continue
+            x = particle_position_in[i]
+            r = particle_radius[i]
+            shape = particle_shape[i]
+            first = shape_node_start[shape]
+            nodes = shape_node_count[shape]
+            q = wp.quat(particle_orientation_in[i])
+            v_i = particle_velocity_in[i]
+            w_i = particle_angular_velocity_in[i]
+            m_i = particle_mass[i]
+            s_i = float(1.0)
+            if wp.static(scaled):
+                s_i = particle_scale[i]
+            force_total = wp.vec3(0.0)
+            torque_total = wp.vec3(0.0)
+            reach_i = r  # how far from the centre a node's cell may touch a wall
+            cell_reach = float(0.0)  # ... beyond the particle's bounding sphere (body frame, unscaled)
+            if wp.static(patch):
+                cell_reach = shape_cell_reach[shape]
+                reach_i = r + s_i * cell_reach
+            w_first = int(0)  # the walls of the particle's world
+            w_end = wall_count
             if wp.static(worlds):
-                if wall_world[w] != particle_world[i]:
+                w_first = world_wall_first[particle_world[i]]
+                w_end = world_wall_end[particle_world[i]]
+            for w in range(w_first, w_end):
+                history = i * wall_slots + w - w_first  # its (particle, wall) history slot
+                spring_old = wp.vec3(0.0)
+                rolling_old = wp.vec3(0.0)
+                if wp.static(spring):  # lane 0 takes the history and clears it; a touching wall writes it back
+                    if lane == 0:
+                        spring_old = wall_spring[history]
+                        wall_spring[history] = wp.vec3(0.0)
+                        rolling_old = wall_rolling[history]
+                        wall_rolling[history] = wp.vec3(0.0)
+                if wall_active[w] == 0 or alive == 0:
                     continue
-            kind = wall_kind[w]
-            centre_rel = wp.vec3(x - wall_position[w])  # particle centre relative to the wall, float64 difference
-            q_w = wall_orientation[w]
-            # bounding sphere clear of the wall: no node can touch it
-            if kind == WALL_PLANE:
-                if wp.dot(centre_rel, wall_normal[w]) >= reach_i:
-                    continue
-            if wp.static(boxes):
-                if kind == WALL_BOX:
-                    if box_distance(centre_rel, q_w, wall_half_extent[w]) >= reach_i:
+                if wp.static(worlds):
+                    if wall_world[w] != particle_world[i]:
                         continue
-            side = float(0.0)  # a shell's side the particle is on
-            c_local = wp.vec3(0.0)  # the particle's centre in the mesh's frame
-            if wp.static(meshes):
-                if kind == WALL_MESH:
-                    c_local = wp.quat_rotate_inv(q_w, centre_rel)
-                    side = mesh_side(wall_mesh[w], c_local, reach_i + wall_half_thickness[w])
-                    if side == 0.0:
+                kind = wall_kind[w]
+                centre_rel = wp.vec3(x - wall_position[w])  # particle centre relative to the wall, float64 difference
+                q_w = wall_orientation[w]
+                # bounding sphere clear of the wall: no node can touch it
+                if kind == WALL_PLANE:
+                    if wp.dot(centre_rel, wall_normal[w]) >= reach_i:
                         continue
-            # the wall's velocity at a point: v_pivot + spin x (point - pivot)
-            centre_pivot = wp.vec3(0.0)
-            if wp.static(moving):
-                centre_pivot = wp.vec3(x - wall_pivot[w])
-            mat = wall_material[w] * material_count + particle_material[i]
-            e_star = material_pair_e_star[mat]
-            beta = material_pair_damping[mat]
-            mu = material_pair_friction[mat]
-            acc = WallSums()
-            reversed_count = int(0)
-            clear = int(0)  # the current cluster of nodes cannot touch the wall
-            for k in range(lane, nodes, lanes):
-                if wp.static(clustered):  # one lane: the nodes come in order, cluster by cluster
-                    if k % cluster_size == 0:
-                        cl = shape_cluster_start[shape] + k // cluster_size
-                        clear = cluster_clear(kind, centre_rel, q, q_w, wall_normal[w], wall_half_extent[w],
-                                              node_cluster_centre[cl], node_cluster_radius[cl] + cell_reach, s_i)
-                    if clear == 1:
-                        continue
-                node_body = node_position[first + k]
-                if wp.static(scaled):
-                    node_body = s_i * node_body
-                node_arm = wp.quat_rotate(q, node_body)  # node - particle centre
-                area_weight = float(0.0)
-                if wp.static(weighted):
-                    area_weight = node_area[first + k]  # one-way for planes and boxes: all of the node's area
-                    if wp.static(scaled):
-                        area_weight = area_weight * s_i * s_i
-                    if wp.static(meshes):
-                        if kind == WALL_MESH:
-                            area_weight = 0.5 * area_weight  # sampled both ways, as particle pairs
-                c = point_in_wall(kind, centre_rel + node_arm, wall_normal[w], q_w, wall_half_extent[w], wall_mesh[w],
-                                  wall_half_thickness[w], side, MESH_NODE_REACH * r, wall_face_boundary,
-                                  wall_face_start[w])
-                depth = c.depth
-                n = c.normal
                 if wp.static(boxes):
-                    if kind == WALL_BOX:  # pushed out of the far face, with the particle's centre beyond the near one
-                        push = wp.quat_rotate_inv(q_w, n)
-                        reach = wp.dot(wp.vec3(wp.abs(push[0]), wp.abs(push[1]), wp.abs(push[2])), wall_half_extent[w])
-                        if wp.dot(push, wp.quat_rotate_inv(q_w, centre_rel)) < -reach and depth > 0.0:
-                            reversed_count = reversed_count + 1
-                cell_share = float(1.0)
-                normal_b = wp.vec3(0.0)
-                cell = wp.vec2(0.0)
-                if wp.static(patch):  # the node may lie outside the wall and its cell reach in
-                    cell = node_cell[first + k]
-                    if wp.static(scaled):
-                        cell = s_i * cell
-                    if wp.static(split > 1):
-                        if cell[1] > 0.0:  # a curved cell, split on its paraboloid (sdfdem.shapes.node_cell_reach)
-                            if wp.length_sq(n) == 0.0:
-                                continue  # beyond a mesh's query
-                            # how far past the node its cells may reach at its tilt (split_cell_reach): their
-                            # centres across the cell and behind its tangent plane, their corners past them
-                            facing = -wp.dot(n, wp.quat_rotate(q, node_normal[first + k]))
-                            across = wp.sqrt(wp.max(1.0 - facing * facing, 0.0))
-                            reach_k = (wp.static(reach_across) * across + wp.static(reach_corner)) * cell[0]
-                            reach_k = reach_k + wp.max(-facing, 0.0) * wp.static(reach_drop) * cell[1]
-                            if depth <= -reach_k:
-                                continue
-                            sub_first = (first + k) * wp.static(split_cells)  # its split cells (sub_cells)
-                            sub_cell_c = wp.vec2(cell[0] / wp.static(float(split)),
-                                                 cell[1] / wp.static(float(split * split)))
-                            for sub in range(wp.static(split_cells)):
-                                sub_body = node_sub_position[sub_first + sub]
-                                if wp.static(scaled):
-                                    sub_body = s_i * sub_body
-                                arm_s = wp.quat_rotate(q, sub_body)
-                                cs = point_in_wall(kind, centre_rel + arm_s, wall_normal[w], q_w, wall_half_extent[w],
-                                                   wall_mesh[w], wall_half_thickness[w], side, MESH_NODE_REACH * r,
-                                                   wall_face_boundary, wall_face_start[w])
-                                if cs.depth <= sub_cell_c[1] - 0.5 * PATCH_TILT_MAX * sub_cell_c[0]:
-                                    continue  # its deepest corner outside at any tilt
-                                normal_s = wp.quat_rotate(q, node_sub_normal[sub_first + sub])
-                                arm_c = arm_s + (0.5 * cs.depth) * cs.normal  # contact point - particle centre
-                                v_s = v_i
-                                if wp.static(rotation):
-                                    v_s = v_s + wp.cross(w_i, arm_c)
-                                if wp.static(moving):
-                                    v_s = v_s - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm_c)
-                                acc = add_point(acc, cs.depth, cs.normal, arm_c, v_s,
-                                                area_weight / float(wp.static(split_cells)),
-                                                patch_share(cs.normal, normal_s), normal_s, sub_cell_c, -1.0, e_star,
-                                                r, m_i, beta, mu, friction_speed, wp.vec3(0.0), wp.vec3(0.0),
-                                                1.0 - cs.untilt)
+                    if kind == WALL_BOX:
+                        if box_distance(centre_rel, q_w, wall_half_extent[w]) >= reach_i:
                             continue
-                    if depth <= cell[1] - 0.5 * PATCH_TILT_MAX * cell[0]:
-                        continue
-                    normal_b = wp.quat_rotate(q, node_normal[first + k])
-                    cell_share = patch_share(n, normal_b)
-                else:
-                    if depth <= 0.0:
-                        continue
-                arm = node_arm + (0.5 * depth) * n  # contact point - particle centre
-                v_rel = v_i
-                if wp.static(rotation):
-                    v_rel = v_rel + wp.cross(w_i, arm)
+                side = float(0.0)  # a shell's side the particle is on
+                c_local = wp.vec3(0.0)  # the particle's centre in the mesh's frame
+                if wp.static(meshes):
+                    if kind == WALL_MESH:
+                        c_local = wp.quat_rotate_inv(q_w, centre_rel)
+                        side = mesh_side(wall_mesh[w], c_local, reach_i + wall_half_thickness[w])
+                        if side == 0.0:
+                            continue
+                # the wall's velocity at a point: v_pivot + spin x (point - pivot)
+                centre_pivot = wp.vec3(0.0)
                 if wp.static(moving):
-                    v_rel = v_rel - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm)
-                acc = add_point(acc, depth, n, arm, v_rel, area_weight, cell_share, normal_b, cell, -1.0, e_star, r,
-                                m_i, beta, mu, friction_speed, wp.vec3(0.0), wp.vec3(0.0), 1.0 - c.untilt)
-            if wp.static(meshes):  # the wall's own nodes near the particle, in the particle's SDF
-                if kind == WALL_MESH:
-                    half = wall_half_thickness[w]
-                    node_first = wall_node_start[w]
-                    sdf_offset = shape_sdf_offset[shape]
-                    sdf_dims = shape_sdf_dims[shape]
-                    sdf_origin = shape_sdf_origin[shape]
-                    sdf_dx = shape_sdf_dx[shape]
-                    query = wp.hash_grid_query(wall_node_grid[w], c_local, r + half)
-                    index = int(0)
-                    seen = int(0)
-                    while wp.hash_grid_query_next(query, index):
-                        seen = seen + 1
-                        if (seen - 1) % lanes != lane:
+                    centre_pivot = wp.vec3(x - wall_pivot[w])
+                mat = wall_material[w] * material_count + particle_material[i]
+                e_star = material_pair_e_star[mat]
+                beta = material_pair_damping[mat]
+                mu = material_pair_friction[mat]
+                acc = WallSums()
+                reversed_count = int(0)
+                clear = int(0)  # the current cluster of nodes cannot touch the wall
+                for k in range(lane, nodes, lanes):
+                    if wp.static(clustered):  # one lane: the nodes come in order, cluster by cluster
+                        if k % cluster_size == 0:
+                            cl = shape_cluster_start[shape] + k // cluster_size
+                            clear = cluster_clear(kind, centre_rel, q, q_w, wall_normal[w], wall_half_extent[w],
+                                                  node_cluster_centre[cl], node_cluster_radius[cl] + cell_reach, s_i)
+                        if clear == 1:
                             continue
-                        node = wall_node_position[node_first + index]
-                        if half > 0.0:  # a shell's surface on the particle's side of the node
-                            nrm = wall_node_normal[node_first + index]
-                            node = node + wp.where(wp.dot(c_local - node, nrm) < 0.0, -half, half) * nrm
-                        rel_local = node - c_local
-                        if wp.length_sq(rel_local) >= r * r:
-                            continue
-                        rel = wp.quat_rotate(q_w, rel_local)  # wall node - particle centre, world axes
-                        p_body = wp.quat_rotate_inv(q, rel)
+                    node_body = node_position[first + k]
+                    if wp.static(scaled):
+                        node_body = s_i * node_body
+                    node_arm = wp.quat_rotate(q, node_body)  # node - particle centre
+                    area_weight = float(0.0)
+                    if wp.static(weighted):
+                        area_weight = node_area[first + k]  # one-way for planes and boxes: all of the node's area
                         if wp.static(scaled):
-                            p_body = p_body / s_i
-                        s = SdfSample()
-                        if wp.static(patch):  # the particle's smooth surface, which its own cells stand for
-                            s = sdf_sample(sdf_smooth_values, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_body)
-                        else:
-                            s = sdf_sample(sdf_values, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_body)
-                        if s.inside_grid == 0:
-                            continue
-                        depth = -s.value
+                            area_weight = area_weight * s_i * s_i
+                        if wp.static(meshes):
+                            if kind == WALL_MESH:
+                                area_weight = 0.5 * area_weight  # sampled both ways, as particle pairs
+                    c = point_in_wall(kind, centre_rel + node_arm, wall_normal[w], q_w, wall_half_extent[w],
+                                      wall_mesh[w],
+                                      wall_half_thickness[w], side, MESH_NODE_REACH * r, wall_face_boundary,
+                                      wall_face_start[w])
+                    depth = c.depth
+                    n = c.normal
+                    if wp.static(boxes):
+                        if kind == WALL_BOX:  # pushed out of the far face, the particle's centre beyond the near one
+                            push = wp.quat_rotate_inv(q_w, n)
+                            reach = wp.dot(wp.vec3(wp.abs(push[0]), wp.abs(push[1]), wp.abs(push[2])),
+                                           wall_half_extent[w])
+                            if wp.dot(push, wp.quat_rotate_inv(q_w, centre_rel)) < -reach and depth > 0.0:
+                                reversed_count = reversed_count + 1
+                    cell_share = float(1.0)
+                    normal_b = wp.vec3(0.0)
+                    cell = wp.vec2(0.0)
+                    if wp.static(patch):  # the node may lie outside the wall and its cell reach in
+                        cell = node_cell[first + k]
                         if wp.static(scaled):
-                            depth = depth * s_i
-                        area_weight = float(0.0)
-                        if wp.static(weighted):
-                            area_weight = 0.5 * wall_node_area[node_first + index]  # sampled both ways, as pairs
+                            cell = s_i * cell
+                        if wp.static(split > 1):
+                            if cell[1] > 0.0:  # a curved cell, split on its paraboloid (sdfdem.shapes.node_cell_reach)
+                                if wp.length_sq(n) == 0.0:
+                                    continue  # beyond a mesh's query
+                                # how far past the node its cells may reach at its tilt (split_cell_reach): their
+                                # centres across the cell and behind its tangent plane, their corners past them
+                                facing = -wp.dot(n, wp.quat_rotate(q, node_normal[first + k]))
+                                across = wp.sqrt(wp.max(1.0 - facing * facing, 0.0))
+                                reach_k = (wp.static(reach_across) * across + wp.static(reach_corner)) * cell[0]
+                                reach_k = reach_k + wp.max(-facing, 0.0) * wp.static(reach_drop) * cell[1]
+                                if depth <= -reach_k:
+                                    continue
+                                sub_first = (first + k) * wp.static(split_cells)  # its split cells (sub_cells)
+                                sub_cell_c = wp.vec2(cell[0] / wp.static(float(split)),
+                                                     cell[1] / wp.static(float(split * split)))
+                                for sub in range(wp.static(split_cells)):
+                                    sub_body = node_sub_position[sub_first + sub]
+                                    if wp.static(scaled):
+                                        sub_body = s_i * sub_body
+                                    arm_s = wp.quat_rotate(q, sub_body)
+                                    cs = point_in_wall(kind, centre_rel + arm_s, wall_normal[w], q_w,
+                                                       wall_half_extent[w],
+                                                       wall_mesh[w], wall_half_thickness[w], side, MESH_NODE_REACH * r,
+                                                       wall_face_boundary, wall_face_start[w])
+                                    if cs.depth <= sub_cell_c[1] - 0.5 * PATCH_TILT_MAX * sub_cell_c[0]:
+                                        continue  # its deepest corner outside at any tilt
+                                    normal_s = wp.quat_rotate(q, node_sub_normal[sub_first + sub])
+                                    arm_c = arm_s + (0.5 * cs.depth) * cs.normal  # contact point - particle centre
+                                    v_s = v_i
+                                    if wp.static(rotation):
+                                        v_s = v_s + wp.cross(w_i, arm_c)
+                                    if wp.static(moving):
+                                        v_s = v_s - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm_c)
+                                    acc = add_point(acc, cs.depth, cs.normal, arm_c, v_s,
+                                                    area_weight / float(wp.static(split_cells)),
+                                                    patch_share(cs.normal, normal_s), normal_s, sub_cell_c, -1.0,
+                                                    e_star,
+                                                    r, m_i, beta, mu, friction_speed, wp.vec3(0.0), wp.vec3(0.0),
+                                                    1.0 - cs.untilt)
+                                continue
+                        if depth <= cell[1] - 0.5 * PATCH_TILT_MAX * cell[0]:
+                            continue
+                        normal_b = wp.quat_rotate(q, node_normal[first + k])
+                        cell_share = patch_share(n, normal_b)
+                    else:
                         if depth <= 0.0:
                             continue
-                        grad_len = wp.length(s.gradient)
-                        if grad_len == 0.0:
-                            continue
-                        outward = wp.quat_rotate(q, s.gradient / grad_len)  # out of the particle
-                        cell_share = float(1.0)
-                        normal_b = wp.vec3(0.0)
-                        push = -outward  # the force on the particle
-                        depth_gradient = wp.vec3(0.0)
-                        tilt = wp.vec3(0.0)
-                        if wp.static(patch):  # the share against the particle's smooth normal there, and its rate
-                            # with the node's place in the particle (as a pair's points, narrow_phase)
-                            normal_b = wp.quat_rotate(q_w, wall_node_normal[node_first + index])
-                            depth_gradient = -grad_len * outward
-                            smooth = normal_sample(sdf_smooth_normal, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_body,
-                                                   0)  # (its normal only)
-                            if wp.length_sq(smooth.normal) > 0.0:
-                                push = -wp.quat_rotate(q, smooth.normal)
-                                # n . normal_b with n = -(normal field): moving the particle by dx moves the node
-                                # by -dx in its frame, so the rate is + R J^T R^T normal_b / s
-                                jt_n = wp.transpose(smooth.jacobian) * wp.quat_rotate_inv(q, normal_b)
-                                tilt = wp.quat_rotate(q, jt_n)
-                                if wp.static(scaled):
-                                    tilt = tilt / s_i
-                            cell_share = patch_share(push, normal_b)
-                        arm = rel + (0.5 * depth) * outward
-                        v_rel = v_i
-                        if wp.static(rotation):
-                            v_rel = v_rel + wp.cross(w_i, arm)
-                        if wp.static(moving):
-                            v_rel = v_rel - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm)
-                        # a point (no cell): the tilt against the particle's faceted SDF would follow its facets
-                        acc = add_point(acc, depth, push, arm, v_rel, area_weight, cell_share, normal_b,
-                                        wp.vec2(0.0), 1.0, e_star, r, m_i, beta, mu, friction_speed, depth_gradient,
-                                        tilt, 1.0)
-            if reversed_count > 0:  # integer atomics: deterministic as they are
-                wp.atomic_add(reversed_out, 2, reversed_count)
-                wp.atomic_max(reversed_out, 3, i * wall_count + w + 1)
-            # block sums (every lane gets them; a tile takes a value, not a struct field: hence the '+ 0');
-            # the branches above depend on the particle only
-            zero3 = wp.vec3(0.0)
-            count = wp.tile_extract(wp.tile_sum(wp.tile(acc.count + 0)), 0)
-            if count == 0:
-                continue
-            f_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.force + zero3, preserve_type=True)), 0)
-            t_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.torque + zero3, preserve_type=True)), 0)
-            e_sum = float(0.0)
-            if wp.static(track_energy):
-                e_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.energy + 0.0)), 0)
-            depth_max = float(0.0)
-            if wp.static(deepest):
-                depth_max = wp.tile_extract(wp.tile_max(wp.tile(acc.depth_max + 0.0)), 0)
-            g_sum = wp.vec3(0.0)
-            g_t = wp.vec3(0.0)
-            if wp.static(pair_damping):
-                g_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.damp_force + zero3, preserve_type=True)), 0)
-                g_t = wp.tile_extract(wp.tile_sum(wp.tile(acc.damp_torque + zero3, preserve_type=True)), 0)
-            k_sum = float(0.0)
-            w_sum = float(0.0)
-            wn_sum = wp.vec3(0.0)
-            wx_sum = wp.vec3(0.0)
-            wr2_sum = float(0.0)
-            if wp.static(sums):
-                k_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.stiffness + 0.0)), 0)
-                w_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.elastic + 0.0)), 0)
-                wn_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.weighted_normal + zero3, preserve_type=True)), 0)
-                wx_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.weighted_arm + zero3, preserve_type=True)), 0)
-                wr2_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.weighted_r2 + 0.0)), 0)
-            scale = pair_scale(wp.static(rule), count, k_sum, e_star)
-            f_wall = scale * f_sum
-            t_wall = scale * t_sum
-            f_el = scale * w_sum  # the elastic normal force [N] and the points' stiffness as the laws read them
-            k_el = scale * k_sum
-            moment_q = float(0.0)
-            moment_t = float(0.0)
-            approach = depth_max  # the contact's approach along its normal [m] (patch_approach)
-            if wp.static(patch):  # the gradient of the overlap energy c E* T / sqrt(Q)
-                u_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.unit_force + zero3, preserve_type=True)), 0)
-                u_t = wp.tile_extract(wp.tile_sum(wp.tile(acc.unit_torque + zero3, preserve_type=True)), 0)
-                moment_q = wp.tile_extract(wp.tile_sum(wp.tile(acc.moment_q + 0.0)), 0)
-                moment_t = wp.tile_extract(wp.tile_sum(wp.tile(acc.moment_t + 0.0)), 0)
-                ab = patch_factors(moment_q, moment_t, e_star)
-                f_wall = ab[0] * f_sum + ab[1] * u_sum
-                t_wall = ab[0] * t_sum + ab[1] * u_t
-            # the contact point relative to the particle's centre, and its velocity relative to the wall's there
-            normal = wp.vec3(0.0)
-            arm_c = wp.vec3(0.0)
-            v_c = v_i
-            w_rel = wp.vec3(0.0)
-            if wp.static(pair_damping or spring):
-                if lane == 0:
-                    normal = wp.normalize(wn_sum)
-                    arm_c = wx_sum / w_sum
-                    if wp.static(patch):  # its stiffness reads the exponent from the overlap energy (patch_stiffness)
-                        f_el = wp.max(wp.dot(f_wall, normal), 0.0)
-                        approach = patch_approach(f_el, moment_q, w_sum, ab, depth_max)
-                        k_el = patch_stiffness(f_el, patch_energy(moment_q, moment_t, e_star), approach)
-                    if wp.static(spring or (pair_damping and patch)):  # the laws that read the point's velocity
-                        if wp.static(rotation):
-                            v_c = v_c + wp.cross(w_i, arm_c)
-                            w_rel = -w_i
-                        if wp.static(moving):
-                            v_c = v_c - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm_c)
-                            w_rel = w_rel + wall_spin[w]
-            if wp.static(pair_damping):  # one dashpot per (particle, wall) contact, calibrated to e
-                if lane == 0:
-                    m_eff = m_i
-                    if wp.static(rotation and patch):  # the patch model: the contact point's effective mass
-                        m_eff = 1.0 / normal_inverse_mass(1.0 / m_i, particle_inv_inertia[i], q, arm_c, normal)
-                    c_d = pair_dashpot(material_pair_zeta, mat * exponent_count, exponent_count, exponent_first,
-                                       exponent_step, f_el, k_el, approach, wp.static(rule), m_eff)
-                    per_stiffness = -c_d / k_sum
-                    f_d = per_stiffness * g_sum
-                    t_d = per_stiffness * g_t
-                    if wp.static(patch):  # on a curved patch a share acts at the contact point instead
-                        share = spread_share(w_sum, k_sum, depth_max)
-                        f_c = (-c_d * (1.0 - share) * wp.dot(v_c, normal)) * normal
-                        f_d = share * f_d + f_c
-                        t_d = share * t_d + wp.cross(arm_c, f_c)
-                    keep = no_pull_factor(wp.dot(f_d, normal), wp.dot(f_wall, normal))
-                    f_wall = f_wall + keep * f_d
-                    t_wall = t_wall + keep * t_d
-            if wp.static(spring):  # the wall is the first body, the particle the second (lane 0's history)
-                if lane == 0:
-                    patch_r2 = wp.max(wr2_sum / w_sum - wp.dot(arm_c, arm_c), 0.0)
-                    k_n = pair_normal_stiffness(wp.static(rule), f_el, k_el, approach, e_star, r)
-                    out = pair_law(spring_old, rolling_old, normal, v_c, w_rel, wp.dot(f_wall, normal), f_el, k_n,
-                                   patch_r2, e_star, material_pair_g_star[mat], r, m_i, 1.4 * m_i * r * r, beta,
-                                   mu, material_pair_rolling[mat], dt)
-                    wall_spring[i * wall_count + w] = out.spring
-                    wall_rolling[i * wall_count + w] = out.rolling
-                    f_wall = f_wall + out.force
-                    t_wall = t_wall + wp.cross(arm_c, out.force) - out.moment
-            force_total = force_total + f_wall
-            torque_total = torque_total + t_wall
-            if lane == 0:
-                if wp.static(track_depth):
-                    wp.atomic_max(max_depth_out, 0, depth_max)
-                wp.atomic_sub(wall_reaction_out, w, f_wall)
-                # the wall's torque about its pivot: -(torque about the particle's centre + (x - pivot) x f)
-                wp.atomic_sub(wall_torque_out, w, t_wall + wp.cross(wp.vec3(x - wall_pivot[w]), f_wall))
+                    arm = node_arm + (0.5 * depth) * n  # contact point - particle centre
+                    v_rel = v_i
+                    if wp.static(rotation):
+                        v_rel = v_rel + wp.cross(w_i, arm)
+                    if wp.static(moving):
+                        v_rel = v_rel - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm)
+                    acc = add_point(acc, depth, n, arm, v_rel, area_weight, cell_share, normal_b, cell, -1.0, e_star, r,
+                                    m_i, beta, mu, friction_speed, wp.vec3(0.0), wp.vec3(0.0), 1.0 - c.untilt)
+                if wp.static(meshes):  # the wall's own nodes near the particle, in the particle's SDF
+                    if kind == WALL_MESH:
+                        half = wall_half_thickness[w]
+                        node_first = wall_node_start[w]
+                        sdf_offset = shape_sdf_offset[shape]
+                        sdf_dims = shape_sdf_dims[shape]
+                        sdf_origin = shape_sdf_origin[shape]
+                        sdf_dx = shape_sdf_dx[shape]
+                        query = wp.hash_grid_query(wall_node_grid[w], c_local, r + half)
+                        index = int(0)
+                        seen = int(0)
+                        while wp.hash_grid_query_next(query, index):
+                            seen = seen + 1
+                            if (seen - 1) % lanes != lane:
+                                continue
+                            node = wall_node_position[node_first + index]
+                            if half > 0.0:  # a shell's surface on the particle's side of the node
+                                nrm = wall_node_normal[node_first + index]
+                                node = node + wp.where(wp.dot(c_local - node, nrm) < 0.0, -half, half) * nrm
+                            rel_local = node - c_local
+                            if wp.length_sq(rel_local) >= r * r:
+                                continue
+                            rel = wp.quat_rotate(q_w, rel_local)  # wall node - particle centre, world axes
+                            p_body = wp.quat_rotate_inv(q, rel)
+                            if wp.static(scaled):
+                                p_body = p_body / s_i
+                            s = SdfSample()
+                            if wp.static(patch):  # the particle's smooth surface, which its own cells stand for
+                                s = sdf_sample(sdf_smooth_values, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_body)
+                            else:
+                                s = sdf_sample(sdf_values, sdf_offset, sdf_dims, sdf_origin, sdf_dx, p_body)
+                            if s.inside_grid == 0:
+                                continue
+                            depth = -s.value
+                            if wp.static(scaled):
+                                depth = depth * s_i
+                            area_weight = float(0.0)
+                            if wp.static(weighted):
+                                area_weight = 0.5 * wall_node_area[node_first + index]  # sampled both ways, as pairs
+                            if depth <= 0.0:
+                                continue
+                            grad_len = wp.length(s.gradient)
+                            if grad_len == 0.0:
+                                continue
+                            outward = wp.quat_rotate(q, s.gradient / grad_len)  # out of the particle
+                            cell_share = float(1.0)
+                            normal_b = wp.vec3(0.0)
+                            push = -outward  # the force on the particle
+                            depth_gradient = wp.vec3(0.0)
+                            tilt = wp.vec3(0.0)
+                            if wp.static(patch):  # the share against the particle's smooth normal there, and its rate
+                                # with the node's place in the particle (as a pair's points, narrow_phase)
+                                normal_b = wp.quat_rotate(q_w, wall_node_normal[node_first + index])
+                                depth_gradient = -grad_len * outward
+                                smooth = normal_sample(sdf_smooth_normal, sdf_offset, sdf_dims, sdf_origin, sdf_dx,
+                                                       p_body,
+                                                       0)  # (its normal only)
+                                if wp.length_sq(smooth.normal) > 0.0:
+                                    push = -wp.quat_rotate(q, smooth.normal)
+                                    # n . normal_b with n = -(normal field): moving the particle by dx moves the node
+                                    # by -dx in its frame, so the rate is + R J^T R^T normal_b / s
+                                    jt_n = wp.transpose(smooth.jacobian) * wp.quat_rotate_inv(q, normal_b)
+                                    tilt = wp.quat_rotate(q, jt_n)
+                                    if wp.static(scaled):
+                                        tilt = tilt / s_i
+                                cell_share = patch_share(push, normal_b)
+                            arm = rel + (0.5 * depth) * outward
+                            v_rel = v_i
+                            if wp.static(rotation):
+                                v_rel = v_rel + wp.cross(w_i, arm)
+                            if wp.static(moving):
+                                v_rel = v_rel - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm)
+                            # a point (no cell): the tilt against the particle's faceted SDF would follow its facets
+                            acc = add_point(acc, depth, push, arm, v_rel, area_weight, cell_share, normal_b,
+                                            wp.vec2(0.0), 1.0, e_star, r, m_i, beta, mu, friction_speed, depth_gradient,
+                                            tilt, 1.0)
+                if reversed_count > 0:  # integer atomics: deterministic as they are
+                    wp.atomic_add(reversed_out, 2, reversed_count)
+                    wp.atomic_max(reversed_out, 3, i * wall_count + w + 1)
+                # block sums (every lane gets them; a tile takes a value, not a struct field: hence the '+ 0');
+                # the branches above depend on the particle only
+                zero3 = wp.vec3(0.0)
+                count = wp.tile_extract(wp.tile_sum(wp.tile(acc.count + 0)), 0)
+                if count == 0:
+                    continue
+                f_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.force + zero3, preserve_type=True)), 0)
+                t_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.torque + zero3, preserve_type=True)), 0)
+                e_sum = float(0.0)
                 if wp.static(track_energy):
-                    if wp.static(patch):
-                        wp.atomic_add(energy_out, 0, patch_energy(moment_q, moment_t, e_star))
-                    else:
-                        wp.atomic_add(energy_out, 0, scale * e_sum)
-        # one block per particle, launched after the pair reduction: a plain add by one lane is race-free
-        if lane == 0:
-            particle_force_out[i] = particle_force_out[i] + force_total
-            if wp.static(rotation):
-                particle_torque_out[i] = particle_torque_out[i] + torque_total
+                    e_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.energy + 0.0)), 0)
+                depth_max = float(0.0)
+                if wp.static(deepest):
+                    depth_max = wp.tile_extract(wp.tile_max(wp.tile(acc.depth_max + 0.0)), 0)
+                g_sum = wp.vec3(0.0)
+                g_t = wp.vec3(0.0)
+                if wp.static(pair_damping):
+                    g_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.damp_force + zero3, preserve_type=True)), 0)
+                    g_t = wp.tile_extract(wp.tile_sum(wp.tile(acc.damp_torque + zero3, preserve_type=True)), 0)
+                k_sum = float(0.0)
+                w_sum = float(0.0)
+                wn_sum = wp.vec3(0.0)
+                wx_sum = wp.vec3(0.0)
+                wr2_sum = float(0.0)
+                if wp.static(sums):
+                    k_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.stiffness + 0.0)), 0)
+                    w_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.elastic + 0.0)), 0)
+                    wn_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.weighted_normal + zero3, preserve_type=True)), 0)
+                    wx_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.weighted_arm + zero3, preserve_type=True)), 0)
+                    wr2_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.weighted_r2 + 0.0)), 0)
+                scale = pair_scale(wp.static(rule), count, k_sum, e_star)
+                f_wall = scale * f_sum
+                t_wall = scale * t_sum
+                f_el = scale * w_sum  # the elastic normal force [N] and the points' stiffness as the laws read them
+                k_el = scale * k_sum
+                moment_q = float(0.0)
+                moment_t = float(0.0)
+                approach = depth_max  # the contact's approach along its normal [m] (patch_approach)
+                if wp.static(patch):  # the gradient of the overlap energy c E* T / sqrt(Q)
+                    u_sum = wp.tile_extract(wp.tile_sum(wp.tile(acc.unit_force + zero3, preserve_type=True)), 0)
+                    u_t = wp.tile_extract(wp.tile_sum(wp.tile(acc.unit_torque + zero3, preserve_type=True)), 0)
+                    moment_q = wp.tile_extract(wp.tile_sum(wp.tile(acc.moment_q + 0.0)), 0)
+                    moment_t = wp.tile_extract(wp.tile_sum(wp.tile(acc.moment_t + 0.0)), 0)
+                    ab = patch_factors(moment_q, moment_t, e_star)
+                    f_wall = ab[0] * f_sum + ab[1] * u_sum
+                    t_wall = ab[0] * t_sum + ab[1] * u_t
+                # the contact point relative to the particle's centre, and its velocity relative to the wall's there
+                normal = wp.vec3(0.0)
+                arm_c = wp.vec3(0.0)
+                v_c = v_i
+                w_rel = wp.vec3(0.0)
+                if wp.static(pair_damping or spring):
+                    if lane == 0:
+                        normal = wp.normalize(wn_sum)
+                        arm_c = wx_sum / w_sum
+                        if wp.static(patch):  # its stiffness reads the exponent from the overlap energy
+                            f_el = wp.max(wp.dot(f_wall, normal), 0.0)
+                            approach = patch_approach(f_el, moment_q, w_sum, ab, depth_max)
+                            k_el = patch_stiffness(f_el, patch_energy(moment_q, moment_t, e_star), approach)
+                        if wp.static(spring or (pair_damping and patch)):  # the laws that read the point's velocity
+                            if wp.static(rotation):
+                                v_c = v_c + wp.cross(w_i, arm_c)
+                                w_rel = -w_i
+                            if wp.static(moving):
+                                v_c = v_c - wall_velocity[w] - wp.cross(wall_spin[w], centre_pivot + arm_c)
+                                w_rel = w_rel + wall_spin[w]
+                if wp.static(pair_damping):  # one dashpot per (particle, wall) contact, calibrated to e
+                    if lane == 0:
+                        m_eff = m_i
+                        if wp.static(rotation and patch):  # the patch model: the contact point's effective mass
+                            m_eff = 1.0 / normal_inverse_mass(1.0 / m_i, particle_inv_inertia[i], q, arm_c, normal)
+                        c_d = pair_dashpot(material_pair_zeta, mat * exponent_count, exponent_count, exponent_first,
+                                           exponent_step, f_el, k_el, approach, wp.static(rule), m_eff)
+                        per_stiffness = -c_d / k_sum
+                        f_d = per_stiffness * g_sum
+                        t_d = per_stiffness * g_t
+                        if wp.static(patch):  # on a curved patch a share acts at the contact point instead
+                            share = spread_share(w_sum, k_sum, depth_max)
+                            f_c = (-c_d * (1.0 - share) * wp.dot(v_c, normal)) * normal
+                            f_d = share * f_d + f_c
+                            t_d = share * t_d + wp.cross(arm_c, f_c)
+                        keep = no_pull_factor(wp.dot(f_d, normal), wp.dot(f_wall, normal))
+                        f_wall = f_wall + keep * f_d
+                        t_wall = t_wall + keep * t_d
+                if wp.static(spring):  # the wall is the first body, the particle the second (lane 0's history)
+                    if lane == 0:
+                        patch_r2 = wp.max(wr2_sum / w_sum - wp.dot(arm_c, arm_c), 0.0)
+                        k_n = pair_normal_stiffness(wp.static(rule), f_el, k_el, approach, e_star, r)
+                        out = pair_law(spring_old, rolling_old, normal, v_c, w_rel, wp.dot(f_wall, normal), f_el, k_n,
+                                       patch_r2, e_star, material_pair_g_star[mat], r, m_i, 1.4 * m_i * r * r, beta,
+                                       mu, material_pair_rolling[mat], dt)
+                        wall_spring[history] = out.spring
+                        wall_rolling[history] = out.rolling
+                        f_wall = f_wall + out.force
+                        t_wall = t_wall + wp.cross(arm_c, out.force) - out.moment
+                force_total = force_total + f_wall
+                torque_total = torque_total + t_wall
+                if lane == 0:
+                    if wp.static(track_depth):
+                        wp.atomic_max(max_depth_out, 0, depth_max)
+                    wp.atomic_sub(wall_reaction_out, w, f_wall)
+                    # the wall's torque about its pivot: -(torque about the particle's centre + (x - pivot) x f)
+                    wp.atomic_sub(wall_torque_out, w, t_wall + wp.cross(wp.vec3(x - wall_pivot[w]), f_wall))
+                    if wp.static(track_energy):
+                        if wp.static(patch):
+                            wp.atomic_add(energy_out, 0, patch_energy(moment_q, moment_t, e_star))
+                        else:
+                            wp.atomic_add(energy_out, 0, scale * e_sum)
+            # one block per particle, launched after the pair reduction: a plain add by one lane is race-free
+            if lane == 0:
+                particle_force_out[i] = particle_force_out[i] + force_total
+                if wp.static(rotation):
+                    particle_torque_out[i] = particle_torque_out[i] + torque_total
 
     return wall_contacts
 
 
 def wall_contacts(model, state, control, contacts, pipe) -> None:
-    """Forces of the active walls on the particles, added to ``state.force`` / ``state.torque``."""
+    """Forces of the active walls on the particles, added to ``state.force`` / ``state.torque``. With
+    ``pipe.wall_blocks`` the particles near a wall are listed first and that many blocks share them."""
     m, s, ctl, c = model, state, control, contacts
     c.wall_reaction.zero_()
     c.wall_torque.zero_()
     records = 2 * m.wall_count if pipe.deterministic else 0
+    listed = 0 < pipe.wall_blocks < m.particle_count  # fewer particles than blocks: a block each costs no more
+    blocks = min(pipe.wall_blocks, m.particle_count) if listed else m.particle_count
+    if listed:
+        c.wall_candidate_count.zero_()
+        pipe.launch(
+            make_wall_candidates_kernel(m.has_boxes, m.has_meshes, m.features.spring, m.features.patch, m.has_scales,
+                                        m.idle_slots, m.has_worlds),
+            dim=m.particle_count,
+            inputs=[m.particle_shape, m.particle_radius, m.particle_scale, m.shape_cell_reach, m.particle_world,
+                    m.wall_world, m.world_wall_first, m.world_wall_end, m.wall_slots, m.wall_count, m.wall_kind,
+                    m.wall_half_extent, m.wall_mesh, m.wall_half_thickness,
+                    ctl.wall_active, ctl.wall_pose_position, ctl.wall_pose_orientation, ctl.wall_pose_normal,
+                    s.active, s.position, c.wall_spring, c.wall_rolling],
+            outputs=[c.wall_candidate, c.wall_candidate_count],
+        )
     pipe.launch(
         make_wall_contact_kernel(m.features, m.has_boxes, m.has_meshes, m.has_moving_walls, pipe.deterministic,
                                  records, m.has_scales, m.idle_slots, m.has_worlds, pipe.device.is_cpu,
-                                 pipe.wall_max_registers),
-        dim=m.particle_count,
+                                 pipe.wall_max_registers, listed),
+        dim=blocks,
         inputs=[m.sdf_values, m.sdf_smooth_values, m.sdf_smooth_normal, m.shape_sdf_offset, m.shape_sdf_dims,
                 m.shape_sdf_origin, m.shape_sdf_dx, m.shape_node_start, m.shape_node_count, m.node_position,
                 m.node_area, m.node_normal, m.node_cell, m.node_sub_position, m.node_sub_normal,
@@ -946,7 +1089,7 @@ def wall_contacts(model, state, control, contacts, pipe) -> None:
                 m.particle_shape,
                 m.particle_material, m.particle_radius, m.particle_mass, m.particle_inv_inertia, m.particle_scale,
                 m.particle_world,
-                m.wall_world, len(m.materials),
+                m.wall_world, m.world_wall_first, m.world_wall_end, m.wall_slots, len(m.materials),
                 m.material_pair_e_star,
                 m.material_pair_damping, m.material_pair_friction, m.material_pair_g_star, m.material_pair_rolling,
                 m.material_pair_zeta, m.friction_speed, pipe.dt, m.wall_count, m.wall_kind, m.wall_half_extent,
@@ -954,7 +1097,8 @@ def wall_contacts(model, state, control, contacts, pipe) -> None:
                 m.wall_node_position, m.wall_node_area, m.wall_node_normal, m.wall_face_start, m.wall_face_boundary,
                 ctl.wall_active, ctl.wall_pose_position, ctl.wall_pose_orientation, ctl.wall_pose_normal,
                 ctl.wall_pose_pivot, ctl.wall_pose_velocity, ctl.wall_pose_spin,
-                s.active, s.position, s.orientation, s.velocity, s.angular_velocity, c.wall_spring, c.wall_rolling],
+                s.active, s.position, s.orientation, s.velocity, s.angular_velocity, c.wall_candidate,
+                c.wall_candidate_count, blocks, c.wall_spring, c.wall_rolling],
         outputs=[s.force, s.torque, c.wall_reaction, c.wall_torque, c.elastic_energy, c.max_depth,
                  c.reversed_contacts],
         block_dim=WALL_LANES,

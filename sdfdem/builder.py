@@ -1022,8 +1022,16 @@ class SceneBuilder:
         if self._wall_world is not None and self._wall_world:
             ww[: len(self._wall_world)] = self._wall_world
         count = int(pw.max()) + 1 if n else 1
+        first, end = np.zeros(count, dtype=np.int32), np.zeros(count, dtype=np.int32)
+        for k in range(count):  # each world's range of walls (a merged batch keeps them together)
+            mine = np.flatnonzero(ww[: len(self.walls)] == k)
+            if mine.size:
+                first[k], end[k] = mine[0], mine[-1] + 1
         return {"particle_world": wp.array(pw, dtype=int, device=dev),
                 "wall_world": wp.array(ww, dtype=int, device=dev),
+                "world_wall_first": wp.array(first, dtype=int, device=dev),
+                "world_wall_end": wp.array(end, dtype=int, device=dev),
+                "wall_slots": max(int(np.max(end - first)), 1),
                 "world_count": count, "has_worlds": count > 1, "world_host": pw}
 
     def _open_system_arrays(self, dev, mass: np.ndarray) -> dict:
@@ -1108,7 +1116,8 @@ def _allocate_contacts(dev, model: Model, neighbors: int, skin: float) -> Contac
     sums = slots if f.pair_sums else 1  # the pair sums of the spring law and the pair dashpot
     damp = slots if f.pair_damping else 1  # the pair dashpot's stiffness-weighted normal velocities
     patch = slots if f.patch else 1  # the patch model's moment Q and its force sums
-    wall_history = n * walls if spring and f.walls else 1
+    wall_history = n * model.wall_slots if spring and f.walls else 1
+    listed = n if f.walls else 1  # the wall kernel's list of particles near a wall
     dim = grid_dim(n)
     grid = wp.HashGrid(dim, dim, dim, device=dev, dtype=wp.float64)
     grid.reserve(n)
@@ -1154,6 +1163,8 @@ def _allocate_contacts(dev, model: Model, neighbors: int, skin: float) -> Contac
         old_rolling=zeros(history, wp.vec3),
         wall_spring=zeros(wall_history, wp.vec3),
         wall_rolling=zeros(wall_history, wp.vec3),
+        wall_candidate=zeros(listed, int),
+        wall_candidate_count=zeros(1, int),
         wall_reaction=zeros(walls, wp.vec3),
         wall_torque=zeros(walls, wp.vec3),
         inlet_inserted=zeros(max(model.inlet_count, 1), int),

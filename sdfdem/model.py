@@ -203,6 +203,13 @@ class Model:
     """The world of each particle, int32, shape (N,) (all 0 for one scene)."""
     wall_world: wp.array
     """The world of each wall, int32, shape (max(W, 1),)."""
+    world_wall_first: wp.array
+    """The first wall of each world, int32, shape (worlds,) (the walls a world's particles visit are
+    ``world_wall_first[k] .. world_wall_end[k] - 1``; merged batches keep a world's walls together)."""
+    world_wall_end: wp.array
+    """One past the last wall of each world, int32, shape (worlds,)."""
+    wall_slots: int
+    """Walls a particle keeps history with: the widest world's range of walls (W for one scene)."""
     world_count: int
     has_worlds: bool
     """More than one world (the pair list's fill and the walls compile the world test in)."""
@@ -411,9 +418,14 @@ class Contacts:
     """The rolling moments before a rebuild [N m], vec3, shape (S,)."""
     wall_spring: wp.array
     """Spring law history: tangential spring force on the particle of each (particle, wall) [N], vec3,
-    shape (N * W,)."""
+    shape (N * Model.wall_slots,): particle i's with wall w at ``i * wall_slots + w - world_wall_first[world]``."""
     wall_rolling: wp.array
-    """Spring law history: moment springs of each (particle, wall) on the wall [N m], vec3, shape (N * W,)."""
+    """Spring law history: moment springs of each (particle, wall) on the wall [N m], vec3, same shape."""
+    wall_candidate: wp.array
+    """The particles whose bounding sphere reaches a wall this step (the wall kernel's list on CUDA), int32,
+    shape (N,) (one placeholder element where the list is not used)."""
+    wall_candidate_count: wp.array
+    """How many of ``wall_candidate`` this step lists, int32, shape (1,)."""
     wall_reaction: wp.array
     """Force of the particles on each wall this step [N], vec3, shape (max(W, 1),)."""
     wall_torque: wp.array

@@ -194,3 +194,33 @@ def test_a_stopped_worlds_inlet_puts_nothing_in():
     alone.step(3000)
     assert batch.inlet_counts(world=0) == alone.inlet_counts()
     assert np.array_equal(batch.positions(world=0), alone.positions())
+
+
+def test_the_listed_wall_kernel_gives_every_particle_the_forces_of_a_block_each():
+    """The wall stage as CUDA runs it (the particles near a wall listed first, a few blocks sharing the list,
+    ``Pipeline.wall_blocks``) against a block per particle, on the CPU: the same trajectories bit for bit, the
+    same wall histories, the same wall reactions up to the order of their sums; a particle far from every wall
+    is not listed."""
+    import trimesh
+
+    def world(seed):
+        b = scene(seed)
+        mat = b.materials[0]
+        b.add_mesh_wall(trimesh.creation.box((0.006, 0.006, 0.006)), mat, position=(0.004, 0.02, 0.003),
+                        name="mesh block")
+        b.add_particles(Shape.icosphere(R, subdivisions=1, cells_across=16), mat, [(0.03, 0.03, 0.05)])  # far
+        return b
+
+    sims = [build_batch([world(0), world(1), world(2)], "cpu", dt=2e-5) for _ in range(2)]
+    sims[1].pipeline.wall_blocks = 2  # 27 particles, two blocks: each block takes many in turn
+    for sim in sims:
+        sim.step(3000)  # the lower spheres land at about 1600
+    a, b = sims
+    assert a.model.wall_slots == 5 and a.model.wall_count == 15  # each world's particles keep 5 walls' history
+    assert np.array_equal(a.positions(), b.positions()) and np.array_equal(a.velocities(), b.velocities())
+    assert np.array_equal(a.angular_velocities(), b.angular_velocities())
+    assert np.array_equal(a.contacts.wall_spring.numpy(), b.contacts.wall_spring.numpy())
+    assert a.contacts.wall_spring.numpy().any(), "some particle rests on a wall with a loaded spring"
+    assert np.allclose(a.wall_reactions(), b.wall_reactions(), rtol=1e-5, atol=1e-9)
+    listed = int(b.contacts.wall_candidate_count.numpy()[0])
+    assert 0 < listed < b.model.particle_count, "the three far particles are not listed"
