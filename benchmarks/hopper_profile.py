@@ -1,6 +1,9 @@
 """Where a hopper step's time goes: the full-size scene, settled, then timed two ways.
 
     python -m benchmarks.hopper_profile [--device cuda] [--sample spheres|ellipsoids] [--settle 4000]
+    python -m benchmarks.hopper_profile --scene drum [--scene-option rpm=40 ...] [--settle 12000]
+
+(``--scene`` profiles another scene the same way, built from its defaults and ``--scene-option``s.)
 
 1. steps through ``Simulator.step`` (graph replays; health checks every ``check_interval`` steps);
 2. eager launches, each stage synchronised apart (``Simulator.time_stages``, through
@@ -28,19 +31,27 @@ from .suite import profile_stages
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--device", default=None)
-    p.add_argument("--sample", default="spheres")
+    p.add_argument("--scene", default="hopper")
+    p.add_argument("--sample", default="spheres", help="the hopper's sample")
+    p.add_argument("--scene-option", action="append", default=[], metavar="NAME=VALUE")
     p.add_argument("--settle", type=int, default=4000, help="steps before timing (the doors stay shut)")
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
     quiet_warp()
     dev = resolve_device(args.device)
-    scene = get_scene("hopper")
-    sim = scene(option_defaults(scene, sample=args.sample)).build(dev)
+    scene = get_scene(args.scene)
+    options = {"sample": args.sample} if args.scene == "hopper" else {}
+    defaults = option_defaults(scene)
+    for item in args.scene_option:
+        name, value = item.split("=", 1)
+        options[name] = type(getattr(defaults, name))(value)
+    sim = scene(option_defaults(scene, **options)).build(dev)
     sim.step(args.settle)
     wp.synchronize_device(dev)
     result = {"device_name": dev.name, "platform": platform_info(dev), "warp": wp.config.version,
-              "sample": args.sample, "particles": sim.model.particle_count, "nodes_per_particle": sim.model.max_nodes,
+              "scene": args.scene, "options": options, "sample": args.sample,
+              "particles": sim.model.particle_count, "nodes_per_particle": sim.model.max_nodes,
               "pairs": sim.pair_count(), "contacts": sim.contact_count(), "kernels": sim.kernels_per_step,
               "command": "python -m benchmarks.hopper_profile " + " ".join(sys.argv[1:] if argv is None else argv)}
     t0 = time.perf_counter()
