@@ -4,7 +4,7 @@
 #   bash benchmarks/gpu_batch.sh PART [OLD_TREE] [A_TREE]
 # PART: first | physics | tests | tests-parallel | speed-new | speed-old | hopper | hopper-parallel | hopper-rolling |
 #       hopper-rolling-parallel | quick | seed0-parallel | drum-step | mesh-walls | silo | batch |
-#       speed-baseline | hopper-step | roofline | equipment | second | third | graph-check | walls-profile | clusters | patch | narrow-ab.
+#       speed-baseline | hopper-step | roofline | equipment | second | third | drum-turns | graph-check | walls-profile | clusters | patch | narrow-ab.
 # tests-parallel stops each group after $TEST_TIMEOUT s (540). OLD_TREE: a folder holding an older sdfdem
 # package (its kernels/ and scenes/ inside it) and its benchmarks/, for the "old" rows of the comparison.
 # The device returns at most 8 files: a part writes into a staging folder under /tmp (left there: the device
@@ -248,6 +248,22 @@ physics)  # the drum (0.3 m, 10,060 spheres of r 2.5 mm, 162 nodes) at 15, 25, 4
   done
   wait
   tail -n 3 "$runs"/*.log ;;
+drum-turns)  # the drum of "physics" at the rpm values $DRUM_RPMS (default "40"), one after another, each for
+  # $DRUM_WALL s of stepping (default 500), checkpointed under /tmp/drum_ck so that the same part again, in a later
+  # call on the same warm machine, resumes where it stopped (the drum steps at about 115 a second on an H200: a
+  # steady window at 40 rpm, 77,000 steps, takes two calls)
+  runs="$out/runs"; mkdir -p "$runs" /tmp/drum_ck
+  for rpm in ${DRUM_RPMS:-40}; do
+    ck=/tmp/drum_ck/drum_rpm$rpm.npz
+    if [ -f "$ck" ]; then
+      how=(--resume "$ck" --checkpoint-interval 120)
+    else
+      how=(--diameter 0.3 --length 0.05 --fill 0.3 --rpm "$rpm" --revolutions 0.75 --checkpoint "$ck"
+           --checkpoint-interval 120)
+    fi
+    python3 -m sdfdem.app.cli run drum --device cuda --quiet "${how[@]}" --max-wall-time "${DRUM_WALL:-500}" \
+      --json "$runs/drum_rpm${rpm}_cuda.json" --png "$runs/drum_rpm${rpm}_cuda.png" 2>&1 | tail -2
+  done ;;
 narrow-ab)  # a narrow phase against OLD_TREE's, alternated on one pack (bash benchmarks/make_old_tree.sh 67561ba
   # OLD_TREE: the tree that worked in the world frame), run from A_TREE (make_old_tree.sh c662546 A_TREE: the A
   # frame, the last tree whose kernel takes the world-frame tree's arguments; 498ee30 added Model.shape_faceted)
