@@ -188,47 +188,33 @@ graph-check)  # does the step run as a captured graph here, and in which form; i
   grep -q "step captured: True" "$out/capture_probe.log" || \
     python3 -m benchmarks.capture_probe kernel sort hash_grid stages >> "$out/capture_probe.log" 2>&1
   grep -h "captured\|REFUSED\|warp " "$out/capture_probe.log" | cut -c1-300 ;;
-second)  # after "first" on the same machine (a call of 600 s): the dense probe's roofline, Warp's example_dem,
-  # batched worlds, inactive slots, the mesh-wall cost, the drum's step beside a box, each capped (in order of
-  # need; a call's limit keeps what finished)
-  ROOFLINE_TIMEOUT=140 bash "$0" roofline
+second)  # after "first" on the same machine (a call of 600 s): the wall stage with and without its particle list
+  # (launch_ab at 1e5 and 1e6 spheres), Warp's example_dem, batched worlds, inactive slots, the mesh-wall cost, each
+  # capped (in order of need; a call's limit keeps what finished)
+  timeout 200 python3 -m benchmarks.launch_ab --device cuda --out "$out/launch_ab_cuda.json" > "$out/launch_ab.log" 2>&1
   timeout 120 python3 -m benchmarks.peers --device cuda --out "$out/peers" > "$out/peers.log" 2>&1
-  timeout 140 python3 -m benchmarks.batch_throughput --device cuda --out "$out" > "$out/batch.log" 2>&1
-  timeout 50 python3 -m benchmarks.empty_slots --device cuda --out "$out/empty_slots_cuda.json" > "$out/empty_slots.log" 2>&1
-  timeout 50 python3 -m benchmarks.mesh_wall_cost --device cuda --out "$out/mesh_wall_cost_cuda.json" \
+  timeout 150 python3 -m benchmarks.batch_throughput --device cuda --out "$out" > "$out/batch.log" 2>&1
+  timeout 40 python3 -m benchmarks.empty_slots --device cuda --out "$out/empty_slots_cuda.json" > "$out/empty_slots.log" 2>&1
+  timeout 60 python3 -m benchmarks.mesh_wall_cost --device cuda --out "$out/mesh_wall_cost_cuda.json" \
     > "$out/mesh_wall_cost.log" 2>&1
-  timeout 70 bash "$0" drum-step > "$out/drum_step.log" 2>&1
   tail -n 3 "$out"/*.log ;;
-third)  # after "second": the patch model's cost and split cells, the suite, the narrow and wall stages' launch
-  # settings (benchmarks.launch_ab), the wall and narrow stages' profiles at 1e6 spheres, each capped
-  timeout 90 python3 -m benchmarks.contact_model_cost --device cuda --n 1000 100000 --splits 1,3 \
-    --out "$out/contact_model_cost_cuda.jsonl" > "$out/contact_model_cost.log" 2>&1
-  timeout 90 python3 -m benchmarks.cell_split --device cuda --out "$out" > "$out/cell_split.log" 2>&1
+third)  # after "second": the dense probe's roofline (its settle needs about 150 s), the suite, the drum's step beside
+  # a box, the wall and narrow stages' profiles at 1e6 spheres, each capped
+  ROOFLINE_TIMEOUT=230 bash "$0" roofline
   timeout 240 python3 -m benchmarks run --device cuda --out "$out/suite" > "$out/suite.log" 2>&1
-  timeout 150 python3 -m benchmarks.launch_ab --device cuda --out "$out/launch_ab_cuda.json" > "$out/launch_ab.log" 2>&1
+  timeout 100 bash "$0" drum-step > "$out/drum_step.log" 2>&1
   PROFILE_TIMEOUT=80 timeout 170 bash "$0" walls-profile > "$out/walls_profile.log" 2>&1
   tail -n 3 "$out"/*.log ;;
-first)  # the first call on a fresh machine, sized by $FIRST_BUDGET (its seconds, 590 unless told): the CUDA tests in
-  # four groups and, beside them, the patch model's impacts, rebounds and box stack, and the physics runs that no
-  # timing is read from (the drum at 10,060 spheres over rotation speed, the full-size silo over orifice sizes),
-  # each capped at the budget less 225 s (the tests at 250 s at most), after a check of the captured step (60 s);
-  # then, alone, the full hopper's step
+first)  # the first call on a fresh machine, sized by $FIRST_BUDGET (its seconds, 590 unless told): a check of the
+  # captured step (60 s), the checkpoint tests alone (150 s), the CUDA tests in four groups (capped at the budget
+  # less 360 s), then, alone, the full hopper's step (140 s). The drum and the silo share no call with the tests (on
+  # a shared GPU a drum stepped at 19 a second): drum-turns and silo run in calls of their own
   timeout 60 bash "$0" graph-check  # also compiles the step's kernels once for the groups below
-  # the checkpoint tests alone first, with their failures printed (the killed run's resume failed on CUDA once)
+  # the checkpoint tests alone, with their failures printed (the killed run's resume failed on CUDA once)
   timeout 150 python3 -m pytest -q -p no:cacheprovider -rfE -k cuda tests/test_checkpoint.py \
     > "$out/pytest_checkpoint_cuda.log" 2>&1
-  par=$(( ${FIRST_BUDGET:-590} - 225 )); [ $par -gt 60 ] || par=60
-  TEST_TIMEOUT=$(( par < 250 ? par : 250 )) bash "$0" tests-parallel > "$out/tests_parallel.log" 2>&1 & tp=$!
-  PHYSICS_TIMEOUT=$par bash "$0" physics > "$out/physics.log" 2>&1 & ph=$!
-  # the patch sequence in one group that timeout stops whole (timeout signals its process group)
-  timeout $par bash -c 'sleep 20  # the tests compile first
-    timeout 180 python3 -m benchmarks.accuracy --device cuda --models patch --levels 2,3,4 --seeds 2 --out "$1" \
-      > "$1/accuracy.log" 2>&1
-    timeout 70 python3 -m benchmarks.restitution --device cuda --models patch --dampings pair --levels 2,3 \
-      --out "$1" > "$1/restitution.log" 2>&1
-    timeout 60 python3 -m benchmarks.box_stack --device cuda --models patch --label crease-untilt --out "$1" \
-      > "$1/box_stack.log" 2>&1' _ "$out" & pp=$!
-  wait $tp $ph $pp
+  par=$(( ${FIRST_BUDGET:-590} - 360 )); [ $par -gt 60 ] || par=60
+  TEST_TIMEOUT=$par bash "$0" tests-parallel > "$out/tests_parallel.log" 2>&1
   bash "$0" hopper-step  # then, alone on the GPU, the full hopper's step (speed-baseline repeats it first)
   cat "$out/gpu.txt"
   tail -n 5 "$out"/*.log ;;
