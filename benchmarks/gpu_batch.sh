@@ -188,15 +188,16 @@ graph-check)  # does the step run as a captured graph here, and in which form; i
   grep -q "step captured: True" "$out/capture_probe.log" || \
     python3 -m benchmarks.capture_probe kernel sort hash_grid stages >> "$out/capture_probe.log" 2>&1
   grep -h "captured\|REFUSED\|warp " "$out/capture_probe.log" | cut -c1-300 ;;
-second)  # after "first" on the same machine (a call of 600 s): the wall stage with and without its particle list
-  # (launch_ab at 1e5 and 1e6 spheres), Warp's example_dem, batched worlds, inactive slots, the mesh-wall cost, each
-  # capped (in order of need; a call's limit keeps what finished)
+second)  # after "first" on the same machine (a call of 600 s): the mesh wall's distance queries (BVH against a sparse
+  # band: the drum's walls are its step), the wall stage with and without its particle list (launch_ab at 1e5 and
+  # 1e6 spheres), Warp's example_dem, batched worlds, inactive slots, each capped (in order of need; a call's limit
+  # keeps what finished)
+  timeout 60 python3 -m benchmarks.mesh_wall_cost --device cuda --no-steps --out "$out/mesh_wall_cost_cuda.json" \
+    > "$out/mesh_wall_cost.log" 2>&1
   timeout 200 python3 -m benchmarks.launch_ab --device cuda --out "$out/launch_ab_cuda.json" > "$out/launch_ab.log" 2>&1
   timeout 120 python3 -m benchmarks.peers --device cuda --out "$out/peers" > "$out/peers.log" 2>&1
   timeout 150 python3 -m benchmarks.batch_throughput --device cuda --out "$out" > "$out/batch.log" 2>&1
   timeout 40 python3 -m benchmarks.empty_slots --device cuda --out "$out/empty_slots_cuda.json" > "$out/empty_slots.log" 2>&1
-  timeout 60 python3 -m benchmarks.mesh_wall_cost --device cuda --out "$out/mesh_wall_cost_cuda.json" \
-    > "$out/mesh_wall_cost.log" 2>&1
   tail -n 3 "$out"/*.log ;;
 third)  # after "second": the dense probe's roofline (its settle needs about 150 s), the suite, the drum's step beside
   # a box, the wall and narrow stages' profiles at 1e6 spheres, each capped

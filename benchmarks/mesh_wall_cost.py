@@ -113,10 +113,10 @@ def main(argv=None) -> dict:
     p.add_argument("--device", default=None)
     p.add_argument("--points", type=int, default=200_000)
     p.add_argument("--pack", type=int, default=None, help="particles of the step comparison (1000 CPU, 10000 CUDA)")
+    p.add_argument("--no-steps", action="store_true", help="the distance queries only (the suite times the floors)")
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
     dev = resolve_device(args.device)
-    steps = step_costs(dev, args.pack or (10000 if dev.is_cuda else 1000))
     inner, length, thickness, r = 0.05, 0.02, 0.002, 0.0025
     particle = Shape.icosphere(r, subdivisions=2, cells_across=32)
     spacing = default_node_spacing([particle])
@@ -174,17 +174,21 @@ def main(argv=None) -> dict:
     result = {"device": dev.alias, "platform": platform_info(dev), "warp": wp.config.version, "points": args.points,
               "drum": {"inner_radius": inner, "length": length, "thickness": thickness, "sections": sections,
                        "faces": len(shell.faces)}, "particle_radius": r, "particle_sdf_dx": particle.dx,
-              "band": band, "rows": rows, "steps": steps}
+              "band": band, "rows": rows, "steps": []}
     for row in rows:
         print(f"{row['method']:5s} h={row['voxel'] or 0:.2e}  {row['ns_per_query']:8.1f} ns/query  "
               f"{row['memory_mib']:8.2f} MiB  error vs mesh {row['max_error_vs_mesh']:.2e} m, vs cylinder "
-              f"{row['max_error_vs_cylinder']:.2e} m")
-    for row in steps:
-        print(f"pack N={row['particles']} {row['variant']:>24s}: {row['step_s'] * 1e3:.3f} ms/step")
+              f"{row['max_error_vs_cylinder']:.2e} m", flush=True)
     path = args.out or os.path.join("benchmarks", "results", "mesh_walls", f"cost_{dev.alias.split(':')[0]}.json")
     os.makedirs(os.path.dirname(path), exist_ok=True)
-    with open(path, "w") as f:
+    with open(path, "w") as f:  # the queries first: a run cut short in the step comparison keeps them
         json.dump(result, f, indent=1)
+    if not args.no_steps:
+        result["steps"] = step_costs(dev, args.pack or (10000 if dev.is_cuda else 1000))
+        for row in result["steps"]:
+            print(f"pack N={row['particles']} {row['variant']:>24s}: {row['step_s'] * 1e3:.3f} ms/step")
+        with open(path, "w") as f:
+            json.dump(result, f, indent=1)
     return result
 
 
