@@ -443,12 +443,40 @@ def make_add_point(features):
 
 
 @functools.cache
+def make_wall_reach(boxes: bool, meshes: bool):
+    """``@wp.func (kind, centre_rel, plane_normal, q_w, half_extent, mesh, half_thickness, reach) -> float``: 0 when
+    no point within ``reach`` of a particle's centre (``centre_rel``: from the wall's position) can touch the wall
+    (a plane's or a box's distance from the centre, or no surface of a mesh within ``reach`` plus its half
+    thickness), else the side of a shell the centre is on (+1 or -1; 1 for a plane or a box). The one test by
+    which the wall kernel skips a wall and the candidate list leaves a particle out."""
+
+    @wp.func
+    def wall_reach(kind: int, centre_rel: wp.vec3, plane_normal: wp.vec3, q_w: wp.quat, half_extent: wp.vec3,
+                   mesh: wp.uint64, half_thickness: float, reach: float) -> float:
+        side = float(1.0)
+        if kind == WALL_PLANE:
+            if wp.dot(centre_rel, plane_normal) >= reach:
+                side = 0.0
+        if wp.static(boxes):
+            if kind == WALL_BOX:
+                if box_distance(centre_rel, q_w, half_extent) >= reach:
+                    side = 0.0
+        if wp.static(meshes):
+            if kind == WALL_MESH:
+                side = mesh_side(mesh, wp.quat_rotate_inv(q_w, centre_rel), reach + half_thickness)
+        return side
+
+    return wall_reach
+
+
+@functools.cache
 def make_wall_candidates_kernel(boxes: bool, meshes: bool, spring: bool, patch: bool, scaled: bool,
                                 open_system: bool, worlds: bool):
     """One thread per particle: list the particle (``candidate_out``, counted in ``candidate_count_out``) when its
     bounding sphere reaches an active wall of its world, by the tests the wall kernel skips a wall with; else clear
     its wall history (spring law), as the wall kernel clears the history of a wall it skips. The wall kernel then
     gives blocks only to the listed particles (``Pipeline.wall_blocks``)."""
+    wall_reach = make_wall_reach(boxes, meshes)
 
     @wp.kernel(enable_backward=False, module="unique")
     def wall_candidates(
@@ -507,20 +535,9 @@ def make_wall_candidates_kernel(boxes: bool, meshes: bool, spring: bool, patch: 
             if wp.static(worlds):
                 if wall_world[w] != particle_world[i]:
                     continue
-            kind = wall_kind[w]
-            centre_rel = wp.vec3(x - wall_position[w])
-            if kind == WALL_PLANE:
-                if wp.dot(centre_rel, wall_normal[w]) < reach_i:
-                    near = 1
-            if wp.static(boxes):
-                if kind == WALL_BOX:
-                    if box_distance(centre_rel, wall_orientation[w], wall_half_extent[w]) < reach_i:
-                        near = 1
-            if wp.static(meshes):
-                if kind == WALL_MESH:
-                    c_local = wp.quat_rotate_inv(wall_orientation[w], centre_rel)
-                    if mesh_side(wall_mesh[w], c_local, reach_i + wall_half_thickness[w]) != 0.0:
-                        near = 1
+            if wall_reach(wall_kind[w], wp.vec3(x - wall_position[w]), wall_normal[w], wall_orientation[w],
+                          wall_half_extent[w], wall_mesh[w], wall_half_thickness[w], reach_i) != 0.0:
+                near = 1
         if near == 1:
             candidate_out[wp.atomic_add(candidate_count_out, 0, 1)] = i
             return
@@ -571,6 +588,7 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
     split = f.cell_split if patch else 1  # a curved cell is integrated as split x split cells
     split_cells = split * split
     reach_across, reach_corner, reach_drop = split_cell_reach(split)
+    wall_reach = make_wall_reach(boxes, meshes)
 
     @wp.func
     def point_in_wall(kind: int, p_rel: wp.vec3, plane_normal: wp.vec3, q_w: wp.quat, half_extent: wp.vec3,
@@ -737,22 +755,14 @@ def make_wall_contact_kernel(features, boxes: bool, meshes: bool = False, moving
                 kind = wall_kind[w]
                 centre_rel = wp.vec3(x - wall_position[w])  # particle centre relative to the wall, float64 difference
                 q_w = wall_orientation[w]
-                # bounding sphere clear of the wall: no node can touch it
-                if kind == WALL_PLANE:
-                    if wp.dot(centre_rel, wall_normal[w]) >= reach_i:
-                        continue
-                if wp.static(boxes):
-                    if kind == WALL_BOX:
-                        if box_distance(centre_rel, q_w, wall_half_extent[w]) >= reach_i:
-                            continue
-                side = float(0.0)  # a shell's side the particle is on
+                # bounding sphere clear of the wall: no node can touch it (else a shell's side the particle is on)
+                side = wall_reach(kind, centre_rel, wall_normal[w], q_w, wall_half_extent[w], wall_mesh[w],
+                                  wall_half_thickness[w], reach_i)
+                if side == 0.0:
+                    continue
                 c_local = wp.vec3(0.0)  # the particle's centre in the mesh's frame
                 if wp.static(meshes):
-                    if kind == WALL_MESH:
-                        c_local = wp.quat_rotate_inv(q_w, centre_rel)
-                        side = mesh_side(wall_mesh[w], c_local, reach_i + wall_half_thickness[w])
-                        if side == 0.0:
-                            continue
+                    c_local = wp.quat_rotate_inv(q_w, centre_rel)
                 # the wall's velocity at a point: v_pivot + spin x (point - pivot)
                 centre_pivot = wp.vec3(0.0)
                 if wp.static(moving):
