@@ -30,8 +30,9 @@ packs="--sizes 100000,1000000 --kinds sphere --settle 200 --steps 100"
 case $part in
 tests)  # every test that runs on cuda:0 (device-parametrised, or CUDA-only)
   timeout 420 python3 -m pytest -q -p no:cacheprovider -k "cuda" 2>&1 | tee "$out/pytest_cuda.log" | tail -12 ;;
-tests-parallel)  # the CUDA variants in four groups at once (the machine has 16 cores; each group compiles its own kernels)
-  groups=("test_friction.py test_pair_list.py test_checkpoint.py test_careless.py test_batch.py test_sweep.py"
+tests-parallel)  # the CUDA variants in four groups at once (the machine has 16 cores; each group compiles its own
+  # kernels); tests/test_checkpoint.py runs alone in "first"
+  groups=("test_friction.py test_pair_list.py test_careless.py test_batch.py test_sweep.py"
           "test_stability.py test_restitution.py"
           "test_collision.py test_backends.py test_features.py test_walls.py test_usd.py test_mesh_walls.py test_sizes.py"
           "test_sdf.py test_errors.py test_rotation.py test_shapes.py test_cli.py test_moving_walls.py test_open_system.py")
