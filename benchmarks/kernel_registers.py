@@ -105,14 +105,21 @@ def step_kernels(contact_model: str, legacy: bool, narrow_cap: int = 0, wall_cap
     from sdfdem.kernels.narrow_phase import make_narrow_phase_kernel
     from sdfdem.kernels.pair_reduce import make_pair_reduce_kernel
     from sdfdem.kernels.pipeline import NODES_PER_ITEM_CUDA
-    from sdfdem.kernels.walls import WALL_LANES, make_wall_contact_kernel
+    from sdfdem.kernels.walls import WALL_LANES, make_wall_candidates_kernel, make_wall_contact_kernel
     m = sim.model
     per_item = min(m.max_nodes, NODES_PER_ITEM_CUDA)
-    walls = make_wall_contact_kernel(m.features, m.has_boxes, m.has_meshes, m.has_moving_walls, False, 0,
-                                     m.has_scales, m.idle_slots, m.has_worlds, False, wall_cap)
+
+    def walls(listed):
+        return make_wall_contact_kernel(m.features, m.has_boxes, m.has_meshes, m.has_moving_walls, False, 0,
+                                        m.has_scales, m.idle_slots, m.has_worlds, False, wall_cap, listed)
+
     narrow = make_narrow_phase_kernel(m.features, per_item, False, m.has_scales, narrow_cap)
+    candidates = make_wall_candidates_kernel(m.has_boxes, m.has_meshes, m.features.spring, m.features.patch,
+                                             m.has_scales, m.idle_slots, m.has_worlds)
+    # "walls": the listed form, what CUDA runs with more particles than Pipeline.wall_blocks
     return {"narrow_phase": (narrow, narrow_block),
-            "pair_reduce": (make_pair_reduce_kernel(m.features, False), 256), "walls": (walls, WALL_LANES)}
+            "pair_reduce": (make_pair_reduce_kernel(m.features, False), 256), "walls": (walls(True), WALL_LANES),
+            "walls, a block per particle": (walls(False), WALL_LANES), "wall_candidates": (candidates, 256)}
 
 
 def main(argv=None) -> dict:
