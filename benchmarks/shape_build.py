@@ -10,15 +10,13 @@ Only the public ``Shape`` API is used, so older trees run it as they are.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import time
 
 import warp as wp
 
 from sdfdem import Shape
 from sdfdem.devices import quiet_warp, resolve_device
-from sdfdem.io.metrics import platform_info
+from sdfdem.io.metrics import platform_info, write_json
 
 
 def build_times(level: int, device) -> dict:
@@ -55,9 +53,7 @@ def main(argv=None) -> dict:
               f"{row['smooth_s_again']:.3f} s", flush=True)
     result = {"device_name": dev.name, "platform": platform_info(dev), "warp": wp.config.version, "rows": rows}
     if args.out:
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        with open(args.out, "w") as f:
-            json.dump(result, f, indent=1)
+        write_json(args.out, result)
     return result
 
 

@@ -422,8 +422,8 @@ class Contacts:
     wall_rolling: wp.array
     """Spring law history: moment springs of each (particle, wall) on the wall [N m], vec3, same shape."""
     wall_candidate: wp.array
-    """The particles whose bounding sphere reaches a wall this step (the wall kernel's list on CUDA), int32,
-    shape (N,) (one placeholder element where the list is not used)."""
+    """The particles whose bounding sphere reaches a wall this step (the wall kernel's list where
+    ``Pipeline.wall_blocks`` is set: CUDA outside deterministic mode), int32, shape (N,) (one element without walls)."""
     wall_candidate_count: wp.array
     """How many of ``wall_candidate`` this step lists, int32, shape (1,)."""
     wall_reaction: wp.array

@@ -167,6 +167,14 @@ def test_checkpoint_of_another_version_or_scene_is_refused(tmp_path, monkeypatch
         ck.restore_checkpoint(other, meta)
     assert json.loads(json.dumps(meta["meta"]))["step_count"] == 200
     assert os.path.exists(tmp_path / "ck.npz")
+    # the same scene, but contact arrays of another length (a layout of another version): refused by name, and
+    # nothing of the simulator it was to go into is changed
+    same = scene(option_defaults(scene)).build("cpu")
+    before = same.positions().copy()
+    meta["contacts"]["wall_spring"] = np.zeros((meta["contacts"]["wall_spring"].shape[0] + 3, 3), np.float32)
+    with pytest.raises(ck.CheckpointError, match="entries of 'wall_spring' where this build has"):
+        ck.restore_checkpoint(same, meta)
+    assert np.array_equal(same.positions(), before) and same.step_count == 0
 
 
 def test_wall_time_limit_stops_at_a_sample_and_the_run_resumes_to_the_same_state(tmp_path):

@@ -172,6 +172,15 @@ def restore_checkpoint(sim, checkpoint: dict) -> None:
             f"checkpoint {checkpoint['path']!r} belongs to another scene (shapes, particles, materials, walls, "
             "features or dt differ); resume with the options the checkpoint was written with"
         )
+    arrays = sim.contacts.persistent_arrays()
+    for name, array in arrays.items():  # checked before anything is written: a refused checkpoint changes nothing
+        stored = checkpoint["contacts"].get(name)
+        if stored is not None and stored.shape[0] != array.shape[0]:
+            raise CheckpointError(
+                f"checkpoint {checkpoint['path']!r} holds {stored.shape[0]} entries of {name!r} where this build "
+                f"has {array.shape[0]}: it was written by sdfdem {checkpoint['meta'].get('sdfdem_version')!r} "
+                "with another layout of the contact arrays (a batch's wall history is now kept per world); "
+                "resume it with the sdfdem that wrote it")
     for name in _STATE_FIELDS:
         if name in checkpoint["state"]:
             getattr(sim.state, name).assign(checkpoint["state"][name])
@@ -179,7 +188,7 @@ def restore_checkpoint(sim, checkpoint: dict) -> None:
     sim.contacts.max_depth.assign(checkpoint["max_depth"])
     sim.contacts.elastic_energy.assign(checkpoint["elastic_energy"])
     sim.contacts.wall_reaction.assign(checkpoint["wall_reaction"])
-    for name, array in sim.contacts.persistent_arrays().items():
+    for name, array in arrays.items():
         if name in checkpoint["contacts"] or name not in sim.contacts.ADDED_LATER:
             array.assign(checkpoint["contacts"][name])
     sim.step_count = int(checkpoint["meta"]["step_count"])
